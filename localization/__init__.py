@@ -1,0 +1,1 @@
+"""Pose fusion in a GTSAM factor graph, and trajectory accuracy metrics."""

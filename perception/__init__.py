@@ -1,0 +1,1 @@
+"""Stereo traversability mapping and the laser virtual bumper (not built yet)."""

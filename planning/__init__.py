@@ -1,0 +1,1 @@
+"""Mission planning: the predictive energy model and the planners."""

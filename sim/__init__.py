@@ -1,0 +1,2 @@
+"""The world: the fast kinematic world now, the pybullet world later. Only the
+application (`sunsync`) imports it."""
