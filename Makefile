@@ -22,7 +22,7 @@ mission: $(STAMP)
 	$(BIN)/sunsync mission run --out $(OUT)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/pytest
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

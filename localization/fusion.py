@@ -1,0 +1,192 @@
+"""Batch pose fusion in a GTSAM factor graph: GNSS positions and wheel
+odometry over Pose3 keyframes, solved with Levenberg-Marquardt.
+
+Keyframes fall on odometry stamps: one every 1 / keyframe_rate_hz while the
+rover moves, and one heartbeat every `heartbeat_s` while it is parked, so a
+long wait adds almost nothing to the graph. Between consecutive keyframes the
+odometry's relative motion is a BetweenFactorPose3 whose noise grows with the
+distance driven; each GNSS fix near a keyframe is a GPSFactor with a Huber
+robust model, so a multipath outlier cannot drag the trajectory.
+
+Wheel odometry is planar: it says nothing about z, roll or pitch, which the
+factor leaves loose; GNSS fixes z. (The tilt and heading factors and iSAM2
+come with the localization issue.)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from sunsync.datasets.geodesy import EnuFrame
+from sunsync.datasets.records import GnssFix, Odometry
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    keyframe_rate_hz: float = 1.0
+    heartbeat_s: float = 60.0
+    moving_speed_mps: float = 0.02  # slower than this counts as parked
+    odom_translation_fraction: float = 0.03  # 1-sigma error per metre driven
+    odom_yaw_rad_per_m: float = 0.002  # heading drift per metre driven
+    odom_floor_m: float = 0.002  # noise floor of one step
+    loose_sigma: float = 1.0  # z (m), roll and pitch (rad): unobserved by planar odometry
+    gnss_floor_m: float = 0.01  # never trust a fix more than this, whatever it claims
+    gnss_association_s: float = 0.05  # a fix within this of a keyframe is attached to it
+    huber_k: float = 1.345
+
+
+@dataclass(frozen=True)
+class FusedTrajectory:
+    t_ns: NDArray[np.int64]
+    position_m: FloatArray  # (N, 3) in map
+    quat_wxyz: FloatArray  # (N, 4)
+    position_sigma_m: FloatArray  # (N, 3) marginal 1-sigma, map axes
+
+    def records(self) -> list[Odometry]:
+        out = []
+        for k in range(len(self.t_ns)):
+            cov = np.zeros((6, 6))
+            cov[0, 0], cov[1, 1], cov[2, 2] = self.position_sigma_m[k] ** 2
+            cov[3, 3] = cov[4, 4] = cov[5, 5] = -1.0  # orientation covariance not computed
+            out.append(Odometry(
+                int(self.t_ns[k]), "map", "base_link",
+                tuple(float(v) for v in self.position_m[k]),  # type: ignore[arg-type]
+                tuple(float(v) for v in self.quat_wxyz[k]),  # type: ignore[arg-type]
+                (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                tuple(float(v) for v in cov.ravel()), (0.0,) * 36,
+            ))
+        return out
+
+
+def _odom_arrays(odom: Sequence[Odometry]) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+    t = np.array([o.t_ns for o in odom], dtype=np.int64)
+    xy = np.array([o.position_m[:2] for o in odom], dtype=np.float64)
+    q = np.array([o.quat_wxyz for o in odom], dtype=np.float64)
+    yaw = np.arctan2(2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2))
+    return t, xy, yaw
+
+
+def select_keyframes(
+    t_ns: NDArray[np.int64], xy_m: FloatArray, config: FusionConfig
+) -> NDArray[np.intp]:
+    """Indices of odometry samples that become keyframes."""
+    step = np.hypot(*np.diff(xy_m, axis=0).T)
+    dt = np.diff(t_ns) / 1e9
+    speed = np.concatenate([[0.0], step / np.maximum(dt, 1e-9)])
+    return _keyframes(
+        np.ascontiguousarray(t_ns, dtype=np.int64), speed, config.moving_speed_mps,
+        int(1e9 / config.keyframe_rate_hz), int(config.heartbeat_s * 1e9),
+    )
+
+
+@njit(cache=True)
+def _keyframes(
+    t_ns: NDArray[np.int64], speed: FloatArray, moving_mps: float, moving_period: int,
+    parked_period: int,
+) -> NDArray[np.intp]:
+    chosen = np.empty(t_ns.shape[0], dtype=np.intp)
+    chosen[0] = 0
+    n = 1
+    last = t_ns[0]
+    for i in range(1, t_ns.shape[0]):
+        period = moving_period if speed[i] > moving_mps else parked_period
+        if t_ns[i] - last >= period:
+            chosen[n] = i
+            n += 1
+            last = t_ns[i]
+    if chosen[n - 1] != t_ns.shape[0] - 1:
+        chosen[n] = t_ns.shape[0] - 1
+        n += 1
+    return chosen[:n]
+
+
+def fuse_batch(
+    gnss: Sequence[GnssFix],
+    odom: Sequence[Odometry],
+    frame: EnuFrame,
+    config: FusionConfig | None = None,
+) -> FusedTrajectory:
+    """The smoothed trajectory of base_link in `map` at the keyframes."""
+    cfg = config or FusionConfig()
+    if len(odom) < 2 or len(gnss) < 2:
+        raise ValueError("fusion needs at least two odometry messages and two GNSS fixes")
+    t, xy, yaw = _odom_arrays(odom)
+    keys = select_keyframes(t, xy, cfg)
+    kt, kxy, kyaw = t[keys], xy[keys], yaw[keys]
+
+    g_t = np.array([g.t_ns for g in gnss], dtype=np.int64)
+    g_enu = frame.to_enu(
+        np.array([g.latitude_deg for g in gnss]),
+        np.array([g.longitude_deg for g in gnss]),
+        np.array([g.altitude_m for g in gnss]),
+    )
+    g_var = np.array([np.diag(np.reshape(g.position_covariance_m2, (3, 3))) for g in gnss])
+    g_sigma = np.sqrt(np.maximum(g_var, cfg.gnss_floor_m**2))
+
+    # Initial values: odometry rotated onto the GNSS track (one yaw offset and a shift).
+    g_at_k = np.column_stack([np.interp(kt, g_t, g_enu[:, c]) for c in range(3)])
+    offset = _yaw_offset(kxy, g_at_k[:, :2])
+    c, s = np.cos(offset), np.sin(offset)
+    rot_xy = kxy @ np.array([[c, s], [-s, c]])
+    shift = np.mean(g_at_k[:, :2] - rot_xy, axis=0)
+    init_xy = rot_xy + shift
+
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    for k in range(len(keys)):
+        values.insert(k, gtsam.Pose3(gtsam.Rot3.Ypr(kyaw[k] + offset, 0.0, 0.0),
+                                     gtsam.Point3(init_xy[k, 0], init_xy[k, 1], g_at_k[k, 2])))
+    # A weak prior pins the gauge; GNSS does the real anchoring.
+    graph.add(gtsam.PriorFactorPose3(
+        0, values.atPose3(0), gtsam.noiseModel.Diagonal.Sigmas(np.array([1.0, 1.0, np.pi, 10.0, 10.0, 10.0]))
+    ))
+    for k in range(1, len(keys)):
+        a = gtsam.Pose3(gtsam.Rot3.Yaw(kyaw[k - 1]), gtsam.Point3(kxy[k - 1, 0], kxy[k - 1, 1], 0.0))
+        b = gtsam.Pose3(gtsam.Rot3.Yaw(kyaw[k]), gtsam.Point3(kxy[k, 0], kxy[k, 1], 0.0))
+        dist = float(np.hypot(*(kxy[k] - kxy[k - 1])))
+        sig_t = max(cfg.odom_translation_fraction * dist, cfg.odom_floor_m)
+        sig_yaw = max(cfg.odom_yaw_rad_per_m * dist, 1e-4)
+        sigmas = np.array([cfg.loose_sigma, cfg.loose_sigma, sig_yaw, sig_t, sig_t, cfg.loose_sigma])
+        graph.add(gtsam.BetweenFactorPose3(k - 1, k, a.between(b), gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+
+    huber = gtsam.noiseModel.mEstimator.Huber.Create(cfg.huber_k)
+    nearest = np.clip(np.searchsorted(kt, g_t), 1, len(kt) - 1)
+    nearest = np.where(np.abs(kt[nearest - 1] - g_t) < np.abs(kt[nearest] - g_t), nearest - 1, nearest)
+    attached = np.abs(kt[nearest] - g_t) <= cfg.gnss_association_s * 1e9
+    for i in np.flatnonzero(attached):
+        noise = gtsam.noiseModel.Robust.Create(huber, gtsam.noiseModel.Diagonal.Sigmas(g_sigma[i]))
+        graph.add(gtsam.GPSFactor(int(nearest[i]), gtsam.Point3(*g_enu[i]), noise))
+
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values, gtsam.LevenbergMarquardtParams()).optimize()
+    marginals = gtsam.Marginals(graph, result)
+    pos = np.empty((len(keys), 3))
+    quat = np.empty((len(keys), 4))
+    sigma = np.empty((len(keys), 3))
+    for k in range(len(keys)):
+        pose = result.atPose3(k)
+        pos[k] = pose.translation()
+        q = pose.rotation().toQuaternion()
+        quat[k] = (q.w(), q.x(), q.y(), q.z())
+        # Pose3 tangent is (rotation, translation) in the body frame; rotate to map axes.
+        cov_body = marginals.marginalCovariance(k)[3:, 3:]
+        r = pose.rotation().matrix()
+        sigma[k] = np.sqrt(np.diag(r @ cov_body @ r.T))
+    return FusedTrajectory(kt, pos, quat, sigma)
+
+
+def _yaw_offset(odom_xy: FloatArray, gnss_xy: FloatArray) -> float:
+    """The rotation that best maps odometry displacements onto GNSS displacements
+    (2-D Procrustes on the centred tracks)."""
+    a = odom_xy - odom_xy.mean(axis=0)
+    b = gnss_xy - gnss_xy.mean(axis=0)
+    cross = np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    dot = np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])
+    return float(np.arctan2(cross, dot))

@@ -1,0 +1,223 @@
+"""Sensor models of the kinematic world: integer encoder ticks and axle angle
+(as `/joint_states`), the vehicle controller's wheel odometry, dGPS, tilt,
+ground truth and the power buses, with seeded noise."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sunsync.datasets.geodesy import EnuFrame
+from sunsync.datasets.records import (
+    BatteryState,
+    Clock,
+    GnssFix,
+    JointStates,
+    Odometry,
+    PowerTelemetry,
+    TfMessage,
+    Tilt,
+    TransformStamped,
+)
+from sunsync.datasets.rover import PowerBalance, body_twist
+from sunsync.datasets.scenarios import Scenario
+
+FloatArray = NDArray[np.float64]
+Records = list[tuple[str, object]]
+
+NOMINAL_BUS_V = 24.0  # section 2.4: two battery buses at a nominal 24 V
+EMPTY_BUS_V, FULL_BUS_V = 23.0, 25.6  # lead-acid gel rest voltage span (assumed)
+WHEELS = ("front_left_wheel", "front_right_wheel", "rear_left_wheel", "rear_right_wheel")
+JOINTS = (*WHEELS, "axle_yaw", "axle_roll")
+ZERO_COV36 = (0.0,) * 36
+
+
+@dataclass(frozen=True)
+class TrueMotion:
+    """The rover's true state at every integration step of a chunk."""
+
+    t_ns: NDArray[np.int64]
+    dt_s: float  # integration step
+    x_m: FloatArray
+    y_m: FloatArray
+    z_m: FloatArray
+    yaw_rad: FloatArray
+    pitch_rad: FloatArray
+    roll_rad: FloatArray
+    slope_along_rad: FloatArray
+    slope_across_rad: FloatArray
+    axle_rad: FloatArray
+    speed_mps: FloatArray
+    yaw_rate_radps: FloatArray
+    wheel_radps: FloatArray  # (N, 4) no-slip wheel speeds
+
+
+@dataclass
+class SensorState:
+    """What the sensors carry from one chunk to the next."""
+
+    wheel_angle_rad: FloatArray  # true cumulative wheel rotation, 4
+    last_ticks: NDArray[np.int64]  # encoder count at the last odometry sample
+    odom_xy_yaw: FloatArray  # on-board dead reckoning in `odom`
+
+    @classmethod
+    def start(cls, x_m: float, y_m: float, yaw_rad: float) -> SensorState:
+        # `odom` starts coincident with base_link at power-up (REP-105).
+        del x_m, y_m, yaw_rad
+        return cls(np.zeros(4), np.zeros(4, dtype=np.int64), np.zeros(3))
+
+
+def quat_from_rpy(roll: FloatArray, pitch: FloatArray, yaw: FloatArray) -> FloatArray:
+    """(w, x, y, z) for ZYX angles, shape (N, 4)."""
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    return np.column_stack([
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ])
+
+
+def _on_period(t_ns: NDArray[np.int64], rate_hz: float) -> NDArray[np.intp]:
+    period = int(round(1e9 / rate_hz))
+    return np.flatnonzero(t_ns % period == 0)
+
+
+class SensorModel:
+    def __init__(self, scenario: Scenario, frame: EnuFrame, rng: np.random.Generator) -> None:
+        self.scenario = scenario
+        self.frame = frame
+        self.rng = rng
+        self.ticks_per_rad = scenario.rover.drive.ticks_per_wheel_rev / (2 * np.pi)
+
+    def records(self, m: TrueMotion, state: SensorState) -> Records:
+        out: Records = []
+        out += self._odometry(m, state)
+        out += self._gnss(m)
+        out += self._tilt(m)
+        out += [("/clock", Clock(int(t))) for t in m.t_ns[_on_period(m.t_ns, 1.0)]]
+        return out
+
+    def _odometry(self, m: TrueMotion, state: SensorState) -> Records:
+        sc = self.scenario
+        geom = sc.rover.geometry
+        slip = 1.0 + sc.sensors.wheel_slip_sigma * self.rng.standard_normal(m.wheel_radps.shape)
+        angle = state.wheel_angle_rad + np.cumsum(m.wheel_radps * slip * m.dt_s, axis=0)
+        state.wheel_angle_rad = angle[-1].copy()
+        idx = _on_period(m.t_ns, sc.sensors.odometry_rate_hz)
+        if idx.size == 0:
+            return []
+        t = m.t_ns[idx]
+        ticks = np.floor(angle[idx] * self.ticks_per_rad).astype(np.int64)
+        period_s = 1.0 / sc.sensors.odometry_rate_hz
+        dticks = np.diff(np.vstack([state.last_ticks, ticks]), axis=0)
+        state.last_ticks = ticks[-1].copy()
+        wheel_meas = dticks / self.ticks_per_rad / period_s
+        axle_meas = m.axle_rad[idx] + sc.sensors.axle_angle_sigma_rad * self.rng.standard_normal(idx.size)
+        vx, vy, wz = body_twist(wheel_meas, axle_meas, geom)
+        # dead reckoning in `odom`, midpoint heading
+        yaw0 = state.odom_xy_yaw[2]
+        yaw = yaw0 + np.cumsum(wz * period_s)
+        mid = yaw - wz * period_s / 2
+        x = state.odom_xy_yaw[0] + np.cumsum((vx * np.cos(mid) - vy * np.sin(mid)) * period_s)
+        y = state.odom_xy_yaw[1] + np.cumsum((vx * np.sin(mid) + vy * np.cos(mid)) * period_s)
+        state.odom_xy_yaw = np.array([x[-1], y[-1], yaw[-1]])
+
+        var_v = (sc.sensors.wheel_slip_sigma * np.maximum(np.abs(vx), 0.01)) ** 2
+        q_odom = quat_from_rpy(np.zeros_like(yaw), np.zeros_like(yaw), yaw)
+        q_true = quat_from_rpy(m.roll_rad[idx], m.pitch_rad[idx], m.yaw_rad[idx])
+        half = m.axle_rad[idx] / 2
+        out: Records = []
+        pivot = geom.axle_separation_m / 2  # base_link is halfway between rear axle and pivot
+        for k in range(idx.size):  # one record per sample: bag writing is per message anyway
+            i = int(idx[k])
+            tk = int(t[k])
+            twist_cov = _diag36(var_v[k], var_v[k], 1e6, 1e6, 1e6, (var_v[k] / 4.0))
+            out.append((
+                "/wheel_odom",
+                Odometry(tk, "odom", "base_link", (float(x[k]), float(y[k]), 0.0),
+                         tuple(q_odom[k]), (float(vx[k]), float(vy[k]), 0.0),
+                         (0.0, 0.0, float(wz[k])), ZERO_COV36, twist_cov),
+            ))
+            out.append((
+                "/ground_truth/odometry",
+                Odometry(tk, "map", "base_link",
+                         (float(m.x_m[i]), float(m.y_m[i]), float(m.z_m[i])), tuple(q_true[k]),
+                         (float(m.speed_mps[i]), 0.0, 0.0), (0.0, 0.0, float(m.yaw_rate_radps[i])),
+                         ZERO_COV36, ZERO_COV36),
+            ))
+            out.append((
+                "/joint_states",
+                JointStates(tk, JOINTS,
+                            (*(float(v) for v in ticks[k] / self.ticks_per_rad), float(axle_meas[k]), 0.0),
+                            (*(float(v) for v in wheel_meas[k]), 0.0, 0.0), ()),
+            ))
+            out.append((
+                "/tf",
+                TfMessage((
+                    TransformStamped(tk, "odom", "base_link", (float(x[k]), float(y[k]), 0.0),
+                                     tuple(q_odom[k])),
+                    TransformStamped(tk, "base_link", "front_axle", (pivot, 0.0, 0.0),
+                                     (float(np.cos(half[k])), 0.0, 0.0, float(np.sin(half[k])))),
+                )),
+            ))
+        return out
+
+    def _gnss(self, m: TrueMotion) -> Records:
+        s = self.scenario.sensors
+        idx = _on_period(m.t_ns, s.gnss_rate_hz)
+        if idx.size == 0:
+            return []
+        enu = np.column_stack([m.x_m[idx], m.y_m[idx], m.z_m[idx]])
+        enu = enu + s.gnss_sigma_m * self.rng.standard_normal(enu.shape)
+        lat, lon, alt = self.frame.to_geodetic(enu)
+        var = s.gnss_sigma_m**2
+        cov = (var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var)
+        return [
+            ("/gnss/fix", GnssFix(int(t), "gnss", float(a), float(o), float(h), cov))
+            for t, a, o, h in zip(m.t_ns[idx], lat, lon, alt, strict=True)
+        ]
+
+    def _tilt(self, m: TrueMotion) -> Records:
+        s = self.scenario.sensors
+        idx = _on_period(m.t_ns, s.tilt_rate_hz)
+        noise = s.tilt_sigma_rad * self.rng.standard_normal((idx.size, 2))
+        return [
+            ("/tilt", Tilt(int(m.t_ns[i]), "base_link", float(m.roll_rad[i] + nr),
+                           float(m.pitch_rad[i] + npt), s.tilt_sigma_rad**2))
+            for i, (nr, npt) in zip(idx, noise, strict=True)
+        ]
+
+    def power_records(self, t_ns: NDArray[np.int64], bal: PowerBalance, energy_wh: FloatArray) -> Records:
+        """Both buses share the battery energy equally; voltage follows state of charge."""
+        sc = self.scenario
+        cap_wh = sc.rover.battery.capacity_wh
+        eta = sc.true.power_conversion_efficiency
+        out: Records = []
+        for k, t in enumerate(t_ns):
+            soc = float(energy_wh[k] / cap_wh)
+            volts = EMPTY_BUS_V + (FULL_BUS_V - EMPTY_BUS_V) * soc
+            amps = float(bal.battery_w[k]) / 2 / volts
+            for bus in ("bus_a", "bus_b"):
+                out.append((
+                    f"/power/{bus}",
+                    BatteryState(int(t), bus, volts, amps, float(energy_wh[k]) / 2 / NOMINAL_BUS_V,
+                                 cap_wh / 2 / NOMINAL_BUS_V, soc),
+                ))
+            half = float(bal.solar_w[k]) / 2
+            out.append((
+                "/power/telemetry",
+                PowerTelemetry(int(t), (half, half), (half * eta, half * eta),
+                               float(bal.load_w[k]), float(bal.locomotion_w[k])),
+            ))
+        return out
+
+
+def _diag36(*d: float) -> tuple[float, ...]:
+    c = np.zeros((6, 6))
+    c[np.diag_indices(6)] = d
+    return tuple(float(v) for v in c.ravel())

@@ -1,0 +1,167 @@
+"""The `sunsync` command. Each subcommand parses, calls the library, prints;
+known errors become one line on stderr and exit status 1."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+
+from sunsync.datasets.errors import SunsyncError
+
+app = typer.Typer(
+    help="Sun-synchronous robotic exploration: plan, simulate and drive solar rover circuits.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+mission_app = typer.Typer(help="Run missions.", no_args_is_help=True)
+scenario_app = typer.Typer(help="List and inspect scenarios.", no_args_is_help=True)
+bags_app = typer.Typer(help="Inspect ROS 1 and ROS 2 bags.", no_args_is_help=True)
+app.add_typer(mission_app, name="mission")
+app.add_typer(scenario_app, name="scenario")
+app.add_typer(bags_app, name="bags")
+
+F = TypeVar("F", bound=Callable[..., Any])
+JsonFlag = Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")]
+
+
+def one_line_errors(fn: F) -> F:
+    """Known failures print `error: ...` and exit 1, never a traceback."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except SunsyncError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(1) from None
+        except KeyboardInterrupt:
+            typer.echo("interrupted", err=True)
+            raise typer.Exit(130) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _print_json(payload: Any) -> None:
+    typer.echo(json.dumps(payload, indent=2))
+
+
+@mission_app.command("run")
+@one_line_errors
+def mission_run(
+    scenario: Annotated[str, typer.Option(help="Embedded scenario name or a scenario TOML path.")] = "devon-2001",
+    fidelity: Annotated[str, typer.Option(help="World fidelity: 'kinematic' (the only one so far).")] = "kinematic",
+    seed: Annotated[int | None, typer.Option(help="Seed for sensor noise; default: the scenario's.")] = None,
+    out: Annotated[Path, typer.Option(help="Output directory for the bag, report and summary.json.")] = Path(
+        "runs/mission"
+    ),
+    json_out: JsonFlag = False,
+) -> None:
+    """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from sunsync.mission import Fidelity, run_mission
+
+    try:
+        fid = Fidelity(fidelity)
+    except ValueError:
+        raise SunsyncError(
+            f"unknown --fidelity '{fidelity}'; choose one of {[f.value for f in Fidelity]}"
+        ) from None
+    with Progress(
+        TextColumn("[bold]mission[/bold]"), BarColumn(),
+        TextColumn("{task.fields[hours]}"), TimeRemainingColumn(),
+        transient=True, console=None if not json_out else _stderr_console(),
+    ) as progress:
+        task = progress.add_task("mission", total=1.0, hours="planning")
+
+        def on_progress(done_s: float, total_s: float) -> None:
+            progress.update(task, completed=done_s / max(total_s, 1.0),
+                            hours=f"{done_s / 3600:.1f} / {total_s / 3600:.1f} h mission time")
+
+        result = run_mission(scenario, out, fid, seed, on_progress)
+    s = result.summary
+    if json_out:
+        _print_json(s)
+        return
+    typer.echo(
+        f"{s['scenario']} ({s['fidelity']}, seed {s['seed']}): drove {s['distance_m'] / 1000:.2f} km in "
+        f"{s['duration_s'] / 3600:.2f} h of mission time ({s['wall_s']:.0f} s wall)\n"
+        f"battery: start {s['battery_start_wh']:.0f} Wh, end {s['battery_end_wh']:.0f} Wh, "
+        f"min {s['battery_min_wh']:.0f} Wh (reserve {s['reserve_wh']:.0f} Wh)\n"
+        f"localization ATE (unaligned): {s['ate_rmse_m']:.3f} m\n"
+        f"bag:     {s['bag']}\nreport:  {s['report']}\nsummary: {result.summary_path}"
+    )
+
+
+def _stderr_console() -> Any:
+    from rich.console import Console
+
+    return Console(file=sys.stderr)
+
+
+@scenario_app.command("list")
+@one_line_errors
+def scenario_list(json_out: JsonFlag = False) -> None:
+    """List the embedded scenarios."""
+    from sunsync.datasets.scenarios import load_scenario, scenario_names
+
+    rows = [{"name": n, "description": load_scenario(n).description} for n in scenario_names()]
+    if json_out:
+        _print_json(rows)
+        return
+    width = max(len(r["name"]) for r in rows)
+    for r in rows:
+        typer.echo(f"{r['name']:<{width}}  {r['description']}")
+
+
+@scenario_app.command("show")
+@one_line_errors
+def scenario_show(
+    name: Annotated[str, typer.Argument(help="Embedded scenario name or a scenario TOML path.")],
+    json_out: JsonFlag = False,
+) -> None:
+    """Show a scenario's parameters, each with its source (paper section) or the reason it is assumed."""
+    import tomllib
+
+    from sunsync.datasets.scenarios import load_scenario
+
+    sc = load_scenario(name)
+    doc = tomllib.loads(Path(sc.source).read_text(encoding="utf-8"))
+    params = {
+        field: {"value": doc[field.split(".")[0]][field.split(".")[1]]["value"],
+                "status": p.status, "note": p.note}
+        for field, p in sc.provenance.items()
+    }
+    if json_out:
+        _print_json({"name": sc.name, "description": sc.description, "source": sc.source,
+                     "seed": sc.seed, "parameters": params})
+        return
+    typer.echo(f"{sc.name}: {sc.description}\nsource: {sc.source}\nseed: {sc.seed}\n")
+    width = max(len(f) for f in params)
+    for field, p in params.items():
+        value = p["value"]
+        shown = f"[{len(value)} points]" if isinstance(value, list) and len(value) > 2 else value
+        typer.echo(f"{field:<{width}}  {shown!s:<24} {p['status']:<8} {p['note']}")
+
+
+@bags_app.command("info")
+@one_line_errors
+def bags_info(
+    bag: Annotated[Path, typer.Argument(help="A ROS 2 bag (folder, .mcap or .db3) or a ROS 1 .bag.")],
+    json_out: JsonFlag = False,
+) -> None:
+    """Topics, types, message counts, rates and duration of a bag, like `ros2 bag info`."""
+    from sunsync.datasets.bags.info import bag_info, format_bag_info
+
+    info = bag_info(bag)
+    if json_out:
+        _print_json(info.as_dict())
+    else:
+        typer.echo(format_bag_info(info))

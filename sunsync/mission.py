@@ -1,0 +1,183 @@
+"""The mission runner: wires the world to the robot stack for one mission and
+writes the bag, the report and `summary.json`.
+
+Kinematic fidelity, the only one so far: the baseline plan, the kinematic
+world, batch GTSAM fusion of its GNSS and wheel odometry. Fields of the summary
+that nothing computes yet (autonomy modes, collisions, replans, faults) are null.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import enum
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sunsync.datasets.bags import BagWriter, Storage
+from sunsync.datasets.bags.profiles import PROFILES
+from sunsync.datasets.errors import SunsyncError
+from sunsync.datasets.geodesy import EnuFrame
+from sunsync.datasets.records import GnssFix, Odometry
+from sunsync.datasets.scenarios import Scenario, load_scenario, load_terrain
+from sunsync.datasets.sunlight import Ephemeris
+from sunsync.datasets.sunlight.table import SunTable
+from sunsync.localization.fusion import fuse_batch
+from sunsync.localization.metrics import ate_rmse_m
+from sunsync.planning.baseline import plan_baseline
+from sunsync.planning.plan import Plan
+from sunsync.sim.kinematic import KinematicWorld, TruthLog
+
+CHUNK_S = 600.0  # mission time advanced per world step (and per progress update)
+PLAN_HORIZON_S = 86_400.0  # the Sun table covers the start window plus one day
+
+
+class Fidelity(enum.Enum):
+    KINEMATIC = "kinematic"
+
+
+@dataclass(frozen=True)
+class MissionOutputs:
+    summary: dict[str, Any]
+    summary_path: Path
+
+
+def iso_utc(t_ns: int) -> str:
+    return dt.datetime.fromtimestamp(t_ns / 1e9, tz=dt.UTC).isoformat().replace("+00:00", "Z")
+
+
+def write_json_atomic(path: Path, payload: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        json.dump(payload, f, indent=2)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def run_mission(
+    scenario_name: str,
+    out_dir: Path,
+    fidelity: Fidelity = Fidelity.KINEMATIC,
+    seed: int | None = None,
+    on_progress: Callable[[float, float], None] | None = None,
+) -> MissionOutputs:
+    """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time."""
+    wall0 = time.perf_counter()
+    scenario = load_scenario(scenario_name)
+    seed = scenario.seed if seed is None else seed
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bag_path = out_dir / "mission_bag"
+    if bag_path.exists():
+        raise SunsyncError(f"{bag_path} exists; choose a new --out directory or remove it")
+
+    terrain = load_terrain(scenario)
+    dem = terrain.dem
+    m = scenario.mission
+    sun = SunTable.build(
+        Ephemeris(), scenario.site, m.start_window_open_ns,
+        m.start_window_open_ns + int((m.start_window_s + PLAN_HORIZON_S) * 1e9),
+    )
+    plan = plan_baseline(scenario, dem, sun)
+    world = KinematicWorld(
+        scenario, dem, plan.xy_m, plan.speed_mps, plan.start_ns, sun, np.random.default_rng(seed)
+    )
+    gnss: list[GnssFix] = []
+    odom: list[Odometry] = []
+    truth_odom: list[Odometry] = []
+    expected_s = (plan.end_ns - plan.start_ns) / 1e9
+    with BagWriter(bag_path, Storage.MCAP, PROFILES["mission"]) as bag:
+        bag.write("/plan", plan.path_record())
+        bag.write("/plan/waypoints", plan.waypoints_record())
+        for chunk in world.run(CHUNK_S):
+            bag.driving = chunk.driving
+            for topic, record in chunk.records:
+                bag.write(topic, record)
+                if topic == "/gnss/fix":
+                    gnss.append(record)  # type: ignore[arg-type]
+                elif topic == "/wheel_odom":
+                    odom.append(record)  # type: ignore[arg-type]
+                elif topic == "/ground_truth/odometry":
+                    truth_odom.append(record)  # type: ignore[arg-type]
+            if on_progress is not None:
+                done_s = (chunk.t_end_ns - plan.start_ns) / 1e9
+                on_progress(min(done_s, expected_s), expected_s)
+        frame = EnuFrame(
+            scenario.site.body, scenario.site.latitude_deg, scenario.site.longitude_deg,
+            scenario.site.elevation_m,
+        )
+        fused = fuse_batch(gnss, odom, frame)
+        for record in fused.records():
+            bag.write("/localization/odometry", record)
+
+    gt_t = np.array([o.t_ns for o in truth_odom], dtype=np.int64)
+    gt_xyz = np.array([o.position_m for o in truth_odom], dtype=np.float64)
+    ate = ate_rmse_m(fused.t_ns, fused.position_m, gt_t, gt_xyz)
+
+    from sunsync.report import write_report  # deferred: matplotlib is slow to import
+
+    report_path = write_report(out_dir, scenario, dem, plan, world.truth, fused, ate)
+    summary = _summary(scenario, fidelity, seed, plan, world.truth, ate, bag_path, report_path)
+    summary["localization_keyframes"] = len(fused.t_ns)
+    summary["wall_s"] = round(time.perf_counter() - wall0, 2)
+    summary_path = out_dir / "summary.json"
+    write_json_atomic(summary_path, summary)
+    return MissionOutputs(summary, summary_path)
+
+
+def _summary(
+    scenario: Scenario,
+    fidelity: Fidelity,
+    seed: int,
+    plan: Plan,
+    truth: TruthLog,
+    ate: float,
+    bag_path: Path,
+    report_path: Path,
+) -> dict[str, Any]:
+    t = truth.array("t_ns")
+    xyz = np.concatenate(truth.xyz_m)
+    energy = truth.array("energy_wh")
+    speed = truth.array("speed_mps")
+    solar, load = truth.array("solar_w"), truth.array("load_w")
+    battery = scenario.rover.battery
+    return {
+        "scenario": scenario.name,
+        "fidelity": fidelity.value,
+        "seed": seed,
+        "planner": plan.planner,
+        "start_utc": iso_utc(int(t[0])),
+        "end_utc": iso_utc(int(t[-1])),
+        "distance_m": round(float(np.sum(np.hypot(*np.diff(xyz[:, :2], axis=0).T))), 2),
+        "duration_s": round((int(t[-1]) - plan.start_ns) / 1e9, 1),
+        "driving_s": float(np.count_nonzero(speed > 0)),
+        "wall_s": None,  # filled in last
+        "battery_start_wh": round(float(battery.capacity_wh), 2),
+        "battery_end_wh": round(float(energy[-1]), 2),
+        "battery_min_wh": round(float(energy.min()), 2),
+        "reserve_wh": battery.reserve_wh,
+        "mean_solar_w": round(float(solar.mean()), 2),
+        "mean_load_w": round(float(load.mean()), 2),
+        "plan": {
+            "distance_m": round(plan.distance_m, 2),
+            "start_utc": iso_utc(plan.start_ns),
+            "end_utc": iso_utc(plan.end_ns),
+            "predicted_battery_min_wh": round(float(plan.energy_wh.min()), 2),
+            "predicted_battery_end_wh": round(float(plan.energy_wh[-1]), 2),
+            "meets_reserve": plan.meets_reserve,
+        },
+        "autonomy_fraction": None,  # no health monitor or autonomy modes yet
+        "collisions": None,  # the kinematic world has no contact model
+        "replans": None,  # the baseline planner does not replan
+        "faults": None,  # no fault injection yet
+        "ate_rmse_m": round(ate, 4),
+        "bag": str(bag_path),
+        "report": str(report_path),
+    }

@@ -1,0 +1,70 @@
+"""Scenarios load, every parameter has provenance, and bad files name the field."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sunsync.datasets.errors import ScenarioError, ScenarioNotFound
+from sunsync.datasets.scenarios import load_scenario, scenario_names
+
+DEVON = Path(__file__).resolve().parents[2] / "datasets" / "scenario_files" / "devon-2001.toml"
+
+
+def test_embedded_scenarios_load_with_provenance() -> None:
+    assert {"devon-2001", "jacksboro"} <= set(scenario_names())
+    for name in scenario_names():
+        sc = load_scenario(name)
+        assert sc.provenance, name
+        assert all(p.status in ("sourced", "assumed") and p.note for p in sc.provenance.values())
+
+
+def test_devon_2001_matches_the_paper() -> None:
+    sc = load_scenario("devon-2001")
+    assert sc.site.latitude_deg == 75.36 and sc.site.longitude_deg == -89.68
+    assert sc.rover.mass_kg == 156.0 and sc.rover.panel.area_m2 == 3.45
+    assert sc.provenance["rover.track_width_m"].status == "assumed"
+    goals = np.array([sc.mission.start_xy_m, *sc.mission.goals_xy_m])
+    legs = np.hypot(*np.diff(goals, axis=0).T)
+    assert 15 <= len(sc.mission.goals_xy_m) <= 20
+    assert np.allclose(legs, 400.0, atol=60.0)  # "intervals of approximately 400 m" (section 3.5)
+    assert 5500.0 <= legs.sum() <= 6800.0  # "more than 6 km"
+    assert sc.mission.goals_xy_m[-1] == sc.mission.start_xy_m  # a circuit
+    # clockwise (section 3.5): negative signed area
+    x, y = goals[:, 0], goals[:, 1]
+    assert np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) < 0
+    assert sc.mission.start_window_s == 86400.0
+
+
+def test_missing_scenario() -> None:
+    with pytest.raises(ScenarioNotFound, match="no-such"):
+        load_scenario("no-such")
+
+
+def test_malformed_toml_names_the_file(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario\nname = 1")
+    with pytest.raises(ScenarioError, match="bad.toml"):
+        load_scenario(bad)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ('mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
+         'mass_kg = { value = -1.0, status = "sourced", ref = "Table 1" }', "rover.mass_kg"),
+        ('mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
+         'mass_kg = { value = 156.0, status = "guessed", ref = "Table 1" }', "rover.mass_kg"),
+        ('mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
+         'mass_kgs = { value = 156.0, status = "sourced", ref = "Table 1" }', "rover.mass_kg"),
+        ('gear_ratio = { value = 80.0, status = "sourced", ref = "section 2.1: harmonic drive 80:1" }',
+         'gear_ratio = { value = 80.0, status = "assumed" }', "rover.gear_ratio"),
+    ],
+)
+def test_bad_field_is_named(tmp_path: Path, old: str, new: str, field: str) -> None:
+    text = DEVON.read_text()
+    assert old in text
+    path = tmp_path / "edited.toml"
+    path.write_text(text.replace(old, new))
+    with pytest.raises(ScenarioError, match=f"edited.toml.*{field}"):
+        load_scenario(path)
