@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 import pyproj
 from numpy.typing import ArrayLike, NDArray
-
 from sunsync.datasets.bodies import BODY_CONSTANTS, Body
 
 FloatArray = NDArray[np.float64]

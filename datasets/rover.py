@@ -177,7 +177,10 @@ def rotation_map_base(yaw_rad: ArrayLike, pitch_rad: ArrayLike, roll_rad: ArrayL
 
 
 def panel_cos_incidence(
-    sun_enu: ArrayLike, yaw_rad: ArrayLike, pitch_rad: ArrayLike, roll_rad: ArrayLike,
+    sun_enu: ArrayLike,
+    yaw_rad: ArrayLike,
+    pitch_rad: ArrayLike,
+    roll_rad: ArrayLike,
     elevation_rad: float,
 ) -> FloatArray:
     """Cosine of the angle between the Sun and the panel normal (negative: Sun behind)."""
@@ -239,14 +242,20 @@ def locomotion_power_w(
     )
 
 
-def battery_step_wh(energy_wh: float, net_power_w: float, dt_s: float, params: BatteryParams) -> float:
+def battery_step_wh(
+    energy_wh: float, net_power_w: float, dt_s: float, params: BatteryParams
+) -> float:
     """One step of the battery: a surplus charges through the charge efficiency, a deficit
     discharges through the discharge efficiency; clipped to [0, capacity]. (Whether the
     energy is below reserve is the caller's question.)"""
     return float(
         _battery_step(
-            energy_wh, net_power_w, dt_s, params.capacity_wh,
-            params.charge_efficiency, params.discharge_efficiency,
+            energy_wh,
+            net_power_w,
+            dt_s,
+            params.capacity_wh,
+            params.charge_efficiency,
+            params.discharge_efficiency,
         )
     )
 
@@ -258,8 +267,12 @@ def integrate_battery_wh(
     p = np.ascontiguousarray(net_power_w, dtype=np.float64)
     dt = np.ascontiguousarray(np.broadcast_to(dt_s, p.shape), dtype=np.float64)
     return _integrate_battery(
-        float(energy0_wh), p, dt, params.capacity_wh,
-        params.charge_efficiency, params.discharge_efficiency,
+        float(energy0_wh),
+        p,
+        dt,
+        params.capacity_wh,
+        params.charge_efficiency,
+        params.discharge_efficiency,
     )
 
 
@@ -314,7 +327,9 @@ def power_balance(
     Diffuse light reaches the panel through the isotropic-sky view factor
     (1 + cos tilt) / 2 of its nominal tilt (90 deg minus the normal's elevation)."""
     geom = rover.geometry
-    cos_i = panel_cos_incidence(sun_enu, yaw_rad, pitch_rad, roll_rad, geom.panel_normal_elevation_rad)
+    cos_i = panel_cos_incidence(
+        sun_enu, yaw_rad, pitch_rad, roll_rad, geom.panel_normal_elevation_rad
+    )
     tilt = np.pi / 2 - geom.panel_normal_elevation_rad
     view = (1.0 + np.cos(tilt)) / 2.0
     dni = flux_scale * np.asarray(direct_normal_w_m2, dtype=np.float64)
@@ -323,8 +338,13 @@ def power_balance(
         dhi * view, rover.panel.area_m2, rover.panel.efficiency, np.ones_like(cos_i)
     )
     loco = locomotion_power_w(
-        speed_mps, slope_along_rad, slope_across_rad, rover.mass_kg, gravity_mps2,
-        rolling_resistance, rover.locomotion,
+        speed_mps,
+        slope_along_rad,
+        slope_across_rad,
+        rover.mass_kg,
+        gravity_mps2,
+        rolling_resistance,
+        rover.locomotion,
     )
     load = rover.continuous_load_w + loco
     return PowerBalance(solar, loco, load, solar * conversion_efficiency - load)

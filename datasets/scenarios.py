@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from sunsync.datasets.bodies import Body
 from sunsync.datasets.errors import ScenarioError, ScenarioNotFound
 from sunsync.datasets.rover import (
@@ -53,6 +52,7 @@ class TerrainSource:
     kind: str  # "synthetic" | "jacksboro" | "geotiff"
     cell_size_m: float
     size_m: float | None = None  # synthetic extent, or a crop of a loaded DEM
+    crop_centre_xy_m: tuple[float, float] = (0.0, 0.0)  # centre of that crop, in map
     path: str | None = None  # geotiff
     synthetic: dict[str, float] | None = None  # SyntheticTerrainSpec fields
 
@@ -95,8 +95,15 @@ class Scenario:
 
 _SECTIONS = ("scenario", "site", "terrain", "mission", "rover", "predicted", "true", "sensors")
 _SYNTHETIC_KEYS = (
-    "relief_m", "regional_slope_deg", "n_gullies", "gully_depth_m", "gully_width_m",
-    "promontory_x_m", "promontory_y_m", "promontory_height_m", "promontory_radius_m",
+    "relief_m",
+    "regional_slope_deg",
+    "n_gullies",
+    "gully_depth_m",
+    "gully_width_m",
+    "promontory_x_m",
+    "promontory_y_m",
+    "promontory_height_m",
+    "promontory_radius_m",
     "boulder_density_per_km2",
 )
 
@@ -117,7 +124,9 @@ class _Reader:
     def section(self, name: str) -> dict[str, Any]:
         sec = self.doc.get(name)
         if not isinstance(sec, dict):
-            raise self.fail(name, f"missing section [{name}]; every scenario needs {list(_SECTIONS)}")
+            raise self.fail(
+                name, f"missing section [{name}]; every scenario needs {list(_SECTIONS)}"
+            )
         return sec
 
     def has(self, section: str, key: str) -> bool:
@@ -189,7 +198,7 @@ def _utc_ns(x: Any) -> int:
     t = dt.datetime.fromisoformat(str(x).replace("Z", "+00:00"))
     if t.tzinfo is None:
         raise ValueError("must be ISO 8601 with a UTC offset, e.g. 2001-07-19T00:00:00Z")
-    return int(round(t.timestamp())) * 1_000_000_000
+    return round(t.timestamp()) * 1_000_000_000
 
 
 def _body(x: Any) -> Body:
@@ -225,18 +234,21 @@ def _parse(doc: dict[str, Any], source: str) -> Scenario:
     synthetic = None
     if kind == "synthetic":
         synthetic = {k: r.param("terrain", k, float) for k in _SYNTHETIC_KEYS}
+    path = r.param("terrain", "path", str) if kind == "geotiff" else None
+    if path is not None and not Path(path).is_absolute():
+        path = str(Path(source).parent / path)  # relative to the scenario file
     terrain = TerrainSource(
         kind=kind,
         cell_size_m=r.param("terrain", "cell_size_m", _positive),
         size_m=r.param("terrain", "size_m", _positive) if r.has("terrain", "size_m") else None,
-        path=r.param("terrain", "path", str) if kind == "geotiff" else None,
+        crop_centre_xy_m=(
+            r.param("terrain", "crop_centre_xy_m", _xy)
+            if r.has("terrain", "crop_centre_xy_m")
+            else (0.0, 0.0)
+        ),
+        path=path,
         synthetic=synthetic,
     )
-    if terrain.path is not None and not Path(terrain.path).is_absolute():
-        terrain = TerrainSource(
-            kind, terrain.cell_size_m, terrain.size_m,
-            str(Path(source).parent / terrain.path), synthetic,
-        )
 
     mission = Mission(
         start_xy_m=r.param("mission", "start_xy_m", _xy),
@@ -264,7 +276,9 @@ def _parse(doc: dict[str, Any], source: str) -> Scenario:
             gear_ratio=rv("gear_ratio"),
             chain_ratio=rv("chain_ratio"),
         ),
-        panel=PanelParams(area_m2=rv("panel_area_m2"), efficiency=rv("panel_efficiency", _fraction)),
+        panel=PanelParams(
+            area_m2=rv("panel_area_m2"), efficiency=rv("panel_efficiency", _fraction)
+        ),
         locomotion=LocomotionParams(
             cross_slope_coefficient=rv("cross_slope_coefficient", float),
             drive_efficiency=rv("drive_efficiency", _fraction),
@@ -302,19 +316,24 @@ def _parse(doc: dict[str, Any], source: str) -> Scenario:
     predicted, true = env("predicted"), env("true")
     r.check_unknown()
     return Scenario(
-        name=meta["name"], description=meta["description"], source=source, seed=meta["seed"],
-        site=site, terrain=terrain, mission=mission, rover=rover,
-        predicted=predicted, true=true, sensors=sensors, provenance=r.provenance,
+        name=meta["name"],
+        description=meta["description"],
+        source=source,
+        seed=meta["seed"],
+        site=site,
+        terrain=terrain,
+        mission=mission,
+        rover=rover,
+        predicted=predicted,
+        true=true,
+        sensors=sensors,
+        provenance=r.provenance,
     )
 
 
 def _embedded() -> dict[str, Path]:
     folder = resources.files("sunsync.datasets.scenario_files")
-    return {
-        Path(str(f)).stem: Path(str(f))
-        for f in folder.iterdir()
-        if str(f).endswith(".toml")
-    }
+    return {Path(str(f)).stem: Path(str(f)) for f in folder.iterdir() if str(f).endswith(".toml")}
 
 
 def scenario_names() -> list[str]:
@@ -357,23 +376,35 @@ def load_terrain(scenario: Scenario) -> ScenarioTerrain:
         assert src.synthetic is not None and src.size_m is not None
         p = src.synthetic
         spec = terrain.SyntheticTerrainSpec(
-            size_m=src.size_m, cell_size_m=src.cell_size_m, relief_m=p["relief_m"],
-            regional_slope_deg=p["regional_slope_deg"], n_gullies=int(p["n_gullies"]),
-            gully_depth_m=p["gully_depth_m"], gully_width_m=p["gully_width_m"],
+            size_m=src.size_m,
+            cell_size_m=src.cell_size_m,
+            relief_m=p["relief_m"],
+            regional_slope_deg=p["regional_slope_deg"],
+            n_gullies=int(p["n_gullies"]),
+            gully_depth_m=p["gully_depth_m"],
+            gully_width_m=p["gully_width_m"],
             promontory_xy_m=(p["promontory_x_m"], p["promontory_y_m"]),
             promontory_height_m=p["promontory_height_m"],
             promontory_radius_m=p["promontory_radius_m"],
             boulder_density_per_km2=p["boulder_density_per_km2"],
         )
         synth = terrain.synthetic_polar_terrain(
-            spec, np.random.default_rng(scenario.seed), site.body, site.latitude_deg, site.longitude_deg
+            spec,
+            np.random.default_rng(scenario.seed),
+            site.body,
+            site.latitude_deg,
+            site.longitude_deg,
         )
         return ScenarioTerrain(synth.dem, synth.boulders_xyd_m)
     if src.kind == "jacksboro":
-        dem = terrain.load_jacksboro(site.body, site.latitude_deg, site.longitude_deg, src.cell_size_m)
+        dem = terrain.load_jacksboro(
+            site.body, site.latitude_deg, site.longitude_deg, src.cell_size_m
+        )
     else:
         assert src.path is not None
-        dem = terrain.load_geotiff(src.path, site.body, site.latitude_deg, site.longitude_deg, src.cell_size_m)
+        dem = terrain.load_geotiff(
+            src.path, site.body, site.latitude_deg, site.longitude_deg, src.cell_size_m
+        )
     if src.size_m is not None:
-        dem = terrain.crop(dem, src.size_m)
+        dem = terrain.crop(dem, src.size_m, src.crop_centre_xy_m)
     return ScenarioTerrain(dem, np.zeros((0, 3)))

@@ -8,9 +8,11 @@ odometry's relative motion is a BetweenFactorPose3 whose noise grows with the
 distance driven; each GNSS fix near a keyframe is a GPSFactor with a Huber
 robust model, so a multipath outlier cannot drag the trajectory.
 
-Wheel odometry is planar: it says nothing about z, roll or pitch, which the
-factor leaves loose; GNSS fixes z. (The tilt and heading factors and iSAM2
-come with the localization issue.)
+Wheel odometry is planar: it says little about z, roll or pitch, which the
+factor bounds only by what terrain allows (a climb of 0.3 m per metre); GNSS
+fixes z, and a weak attitude factor keeps each keyframe's roll and pitch within
+terrain slopes (about 9 degrees, 1-sigma) until the tilt factor replaces it.
+(Tilt, heading and iSAM2 come with the localization issue.)
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import gtsam
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-
+from scipy.spatial.transform import Rotation
 from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import GnssFix, Odometry
 
@@ -37,7 +39,9 @@ class FusionConfig:
     odom_translation_fraction: float = 0.03  # 1-sigma error per metre driven
     odom_yaw_rad_per_m: float = 0.002  # heading drift per metre driven
     odom_floor_m: float = 0.002  # noise floor of one step
-    loose_sigma: float = 1.0  # z (m), roll and pitch (rad): unobserved by planar odometry
+    odom_vertical_fraction: float = 0.3  # climb per metre driven: slopes up to ~17 deg
+    odom_tilt_change_rad: float = 0.05  # roll/pitch change between keyframes
+    ground_tilt_sigma_rad: float = 0.15  # a ground vehicle's roll and pitch stay near terrain slope
     gnss_floor_m: float = 0.01  # never trust a fix more than this, whatever it claims
     gnss_association_s: float = 0.05  # a fix within this of a keyframe is attached to it
     huber_k: float = 1.345
@@ -56,13 +60,19 @@ class FusedTrajectory:
             cov = np.zeros((6, 6))
             cov[0, 0], cov[1, 1], cov[2, 2] = self.position_sigma_m[k] ** 2
             cov[3, 3] = cov[4, 4] = cov[5, 5] = -1.0  # orientation covariance not computed
-            out.append(Odometry(
-                int(self.t_ns[k]), "map", "base_link",
-                tuple(float(v) for v in self.position_m[k]),  # type: ignore[arg-type]
-                tuple(float(v) for v in self.quat_wxyz[k]),  # type: ignore[arg-type]
-                (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                tuple(float(v) for v in cov.ravel()), (0.0,) * 36,
-            ))
+            out.append(
+                Odometry(
+                    int(self.t_ns[k]),
+                    "map",
+                    "base_link",
+                    tuple(float(v) for v in self.position_m[k]),  # type: ignore[arg-type]
+                    tuple(float(v) for v in self.quat_wxyz[k]),  # type: ignore[arg-type]
+                    (0.0, 0.0, 0.0),
+                    (0.0, 0.0, 0.0),
+                    tuple(float(v) for v in cov.ravel()),
+                    (0.0,) * 36,
+                )
+            )
         return out
 
 
@@ -70,26 +80,56 @@ def _odom_arrays(odom: Sequence[Odometry]) -> tuple[NDArray[np.int64], FloatArra
     t = np.array([o.t_ns for o in odom], dtype=np.int64)
     xy = np.array([o.position_m[:2] for o in odom], dtype=np.float64)
     q = np.array([o.quat_wxyz for o in odom], dtype=np.float64)
-    yaw = np.arctan2(2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2))
+    yaw = np.arctan2(
+        2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2)
+    )
     return t, xy, yaw
 
 
 def select_keyframes(
-    t_ns: NDArray[np.int64], xy_m: FloatArray, config: FusionConfig
+    t_ns: NDArray[np.int64],
+    xy_m: FloatArray,
+    config: FusionConfig,
+    anchor_t_ns: NDArray[np.int64] | None = None,
 ) -> NDArray[np.intp]:
-    """Indices of odometry samples that become keyframes."""
+    """Indices of odometry samples that become keyframes: one per period (1 /
+    keyframe_rate_hz moving, heartbeat_s parked). A sample within
+    gnss_association_s of an anchor stamp (a GNSS fix) is preferred, so that fixes land
+    on keyframes; when no anchored sample comes within half a period more (a GNSS
+    drop-out), an odometry-only keyframe is taken."""
     step = np.hypot(*np.diff(xy_m, axis=0).T)
     dt = np.diff(t_ns) / 1e9
     speed = np.concatenate([[0.0], step / np.maximum(dt, 1e-9)])
+    anchored = np.zeros(len(t_ns), dtype=np.bool_)
+    if anchor_t_ns is not None and len(anchor_t_ns):
+        gap = _nearest_gap_ns(np.asarray(anchor_t_ns, dtype=np.int64), t_ns)
+        anchored = gap <= config.gnss_association_s * 1e9
     return _keyframes(
-        np.ascontiguousarray(t_ns, dtype=np.int64), speed, config.moving_speed_mps,
-        int(1e9 / config.keyframe_rate_hz), int(config.heartbeat_s * 1e9),
+        np.ascontiguousarray(t_ns, dtype=np.int64),
+        speed,
+        anchored,
+        config.moving_speed_mps,
+        int(1e9 / config.keyframe_rate_hz),
+        int(config.heartbeat_s * 1e9),
     )
+
+
+def _nearest_gap_ns(
+    sorted_t_ns: NDArray[np.int64], query_ns: NDArray[np.int64]
+) -> NDArray[np.int64]:
+    """|query - nearest stamp in sorted_t_ns| for each query."""
+    hi = np.clip(np.searchsorted(sorted_t_ns, query_ns), 1, len(sorted_t_ns) - 1)
+    lo = hi - 1
+    return np.minimum(np.abs(sorted_t_ns[lo] - query_ns), np.abs(sorted_t_ns[hi] - query_ns))
 
 
 @njit(cache=True)
 def _keyframes(
-    t_ns: NDArray[np.int64], speed: FloatArray, moving_mps: float, moving_period: int,
+    t_ns: NDArray[np.int64],
+    speed: FloatArray,
+    anchored: NDArray[np.bool_],
+    moving_mps: float,
+    moving_period: int,
     parked_period: int,
 ) -> NDArray[np.intp]:
     chosen = np.empty(t_ns.shape[0], dtype=np.intp)
@@ -98,7 +138,10 @@ def _keyframes(
     last = t_ns[0]
     for i in range(1, t_ns.shape[0]):
         period = moving_period if speed[i] > moving_mps else parked_period
-        if t_ns[i] - last >= period:
+        # 1 % of slack, so that jitter on a fix-aligned stamp does not skip a period
+        due = t_ns[i] - last >= period - period // 100
+        overdue = t_ns[i] - last >= period + period // 2
+        if (due and anchored[i]) or overdue:
             chosen[n] = i
             n += 1
             last = t_ns[i]
@@ -119,10 +162,10 @@ def fuse_batch(
     if len(odom) < 2 or len(gnss) < 2:
         raise ValueError("fusion needs at least two odometry messages and two GNSS fixes")
     t, xy, yaw = _odom_arrays(odom)
-    keys = select_keyframes(t, xy, cfg)
+    g_t = np.array([g.t_ns for g in gnss], dtype=np.int64)
+    keys = select_keyframes(t, xy, cfg, anchor_t_ns=np.sort(g_t))
     kt, kxy, kyaw = t[keys], xy[keys], yaw[keys]
 
-    g_t = np.array([g.t_ns for g in gnss], dtype=np.int64)
     g_enu = frame.to_enu(
         np.array([g.latitude_deg for g in gnss]),
         np.array([g.longitude_deg for g in gnss]),
@@ -142,43 +185,73 @@ def fuse_batch(
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
     for k in range(len(keys)):
-        values.insert(k, gtsam.Pose3(gtsam.Rot3.Ypr(kyaw[k] + offset, 0.0, 0.0),
-                                     gtsam.Point3(init_xy[k, 0], init_xy[k, 1], g_at_k[k, 2])))
+        values.insert(
+            k,
+            gtsam.Pose3(
+                gtsam.Rot3.Ypr(kyaw[k] + offset, 0.0, 0.0),
+                gtsam.Point3(init_xy[k, 0], init_xy[k, 1], g_at_k[k, 2]),
+            ),
+        )
     # A weak prior pins the gauge; GNSS does the real anchoring.
-    graph.add(gtsam.PriorFactorPose3(
-        0, values.atPose3(0), gtsam.noiseModel.Diagonal.Sigmas(np.array([1.0, 1.0, np.pi, 10.0, 10.0, 10.0]))
-    ))
+    graph.add(
+        gtsam.PriorFactorPose3(
+            0,
+            values.atPose3(0),
+            gtsam.noiseModel.Diagonal.Sigmas(np.array([1.0, 1.0, np.pi, 10.0, 10.0, 10.0])),
+        )
+    )
+    # Roll and pitch only: base_link's up axis near the map's (2-DoF attitude factor).
+    up = gtsam.Unit3(np.array([0.0, 0.0, 1.0]))
+    tilt = gtsam.noiseModel.Isotropic.Sigma(2, cfg.ground_tilt_sigma_rad)
+    for k in range(len(keys)):
+        graph.add(gtsam.AttitudeFactorPose3(k, up, tilt, up))
     for k in range(1, len(keys)):
-        a = gtsam.Pose3(gtsam.Rot3.Yaw(kyaw[k - 1]), gtsam.Point3(kxy[k - 1, 0], kxy[k - 1, 1], 0.0))
+        a = gtsam.Pose3(
+            gtsam.Rot3.Yaw(kyaw[k - 1]), gtsam.Point3(kxy[k - 1, 0], kxy[k - 1, 1], 0.0)
+        )
         b = gtsam.Pose3(gtsam.Rot3.Yaw(kyaw[k]), gtsam.Point3(kxy[k, 0], kxy[k, 1], 0.0))
         dist = float(np.hypot(*(kxy[k] - kxy[k - 1])))
         sig_t = max(cfg.odom_translation_fraction * dist, cfg.odom_floor_m)
         sig_yaw = max(cfg.odom_yaw_rad_per_m * dist, 1e-4)
-        sigmas = np.array([cfg.loose_sigma, cfg.loose_sigma, sig_yaw, sig_t, sig_t, cfg.loose_sigma])
-        graph.add(gtsam.BetweenFactorPose3(k - 1, k, a.between(b), gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+        sig_z = max(cfg.odom_vertical_fraction * dist, cfg.odom_floor_m)
+        sig_tilt = cfg.odom_tilt_change_rad
+        sigmas = np.array([sig_tilt, sig_tilt, sig_yaw, sig_t, sig_t, sig_z])
+        graph.add(
+            gtsam.BetweenFactorPose3(
+                k - 1, k, a.between(b), gtsam.noiseModel.Diagonal.Sigmas(sigmas)
+            )
+        )
 
     huber = gtsam.noiseModel.mEstimator.Huber.Create(cfg.huber_k)
     nearest = np.clip(np.searchsorted(kt, g_t), 1, len(kt) - 1)
-    nearest = np.where(np.abs(kt[nearest - 1] - g_t) < np.abs(kt[nearest] - g_t), nearest - 1, nearest)
+    nearest = np.where(
+        np.abs(kt[nearest - 1] - g_t) < np.abs(kt[nearest] - g_t), nearest - 1, nearest
+    )
     attached = np.abs(kt[nearest] - g_t) <= cfg.gnss_association_s * 1e9
+    if np.count_nonzero(attached) < 2:
+        raise ValueError(
+            f"only {np.count_nonzero(attached)} GNSS fixes fall within "
+            f"{cfg.gnss_association_s} s of an odometry stamp; check both share one clock"
+        )
     for i in np.flatnonzero(attached):
         noise = gtsam.noiseModel.Robust.Create(huber, gtsam.noiseModel.Diagonal.Sigmas(g_sigma[i]))
         graph.add(gtsam.GPSFactor(int(nearest[i]), gtsam.Point3(*g_enu[i]), noise))
 
-    result = gtsam.LevenbergMarquardtOptimizer(graph, values, gtsam.LevenbergMarquardtParams()).optimize()
+    result = gtsam.LevenbergMarquardtOptimizer(
+        graph, values, gtsam.LevenbergMarquardtParams()
+    ).optimize()
     marginals = gtsam.Marginals(graph, result)
     pos = np.empty((len(keys), 3))
-    quat = np.empty((len(keys), 4))
+    rot = np.empty((len(keys), 3, 3))
     sigma = np.empty((len(keys), 3))
     for k in range(len(keys)):
         pose = result.atPose3(k)
         pos[k] = pose.translation()
-        q = pose.rotation().toQuaternion()
-        quat[k] = (q.w(), q.x(), q.y(), q.z())
+        rot[k] = pose.rotation().matrix()
         # Pose3 tangent is (rotation, translation) in the body frame; rotate to map axes.
         cov_body = marginals.marginalCovariance(k)[3:, 3:]
-        r = pose.rotation().matrix()
-        sigma[k] = np.sqrt(np.diag(r @ cov_body @ r.T))
+        sigma[k] = np.sqrt(np.diag(rot[k] @ cov_body @ rot[k].T))
+    quat = Rotation.from_matrix(rot).as_quat(scalar_first=True)
     return FusedTrajectory(kt, pos, quat, sigma)
 
 

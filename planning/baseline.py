@@ -8,12 +8,9 @@ the predicted battery highest (ties go to the earliest, as in section 3.5).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import NDArray
 from skimage.graph import MCP_Geometric
-
 from sunsync.datasets.errors import InfeasiblePlan
 from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.sunlight.table import SunTable
@@ -105,10 +102,10 @@ def plan_baseline(
     waypoints = np.array([m.start_xy_m, *m.goals_xy_m], dtype=np.float64)
     legs = route_xy_m(dem, slope_cost(dem, m.max_slope_rad), waypoints)
     step_m = speed * SAMPLE_S
-    window = int(round(SMOOTH_M / step_m)) | 1
+    window = round(SMOOTH_M / step_m) | 1
     pieces = [_smooth(_resample(leg, step_m), window) for leg in legs]
     goal_index = np.cumsum([len(p) - 1 for p in pieces])
-    xy = np.concatenate([pieces[0]] + [p[1:] for p in pieces])
+    xy = np.concatenate([pieces[0]] + [p[1:] for p in pieces[1:]])
     # Drive at constant speed along the polyline, sampled every SAMPLE_S seconds.
     seg = np.hypot(*np.diff(xy, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -132,7 +129,16 @@ def plan_baseline(
     times = starts[:, None] + offsets_ns[None, :]  # (candidates, samples)
     power = model.power(sun.at(times), yaw, speeds, along, across)
     energies = np.stack([model.battery_wh(p, SAMPLE_S) for p in power.battery_w])
-    best = int(np.argmax(np.round(energies.min(axis=1), 6)))  # argmax takes the first: earliest
+    # Highest minimum energy; among ties (say, every candidate runs flat) the highest mean;
+    # then the earliest, as TEMPEST breaks ties (section 3.5). lexsort's last key is primary.
+    order = np.lexsort(
+        (
+            np.arange(len(starts)),
+            -np.round(energies.mean(axis=1), 6),
+            -np.round(energies.min(axis=1), 6),
+        )
+    )
+    best = int(order[0])
     return Plan(
         planner="baseline",
         t_ns=times[best],

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
 from sunsync.datasets.bodies import BODY_CONSTANTS
 from sunsync.datasets.rover import PowerBalance, RoverParams, integrate_battery_wh, power_balance
 from sunsync.datasets.scenarios import Environment, Scenario
@@ -57,7 +56,9 @@ class EnergyModel:
             slope_across_rad=across,
         )
 
-    def battery_wh(self, battery_w: ArrayLike, dt_s: float, energy0_wh: float | None = None) -> FloatArray:
+    def battery_wh(
+        self, battery_w: ArrayLike, dt_s: float, energy0_wh: float | None = None
+    ) -> FloatArray:
         """Predicted battery energy after each step, starting full unless told."""
         battery = self.rover.battery
         start = battery.capacity_wh if energy0_wh is None else energy0_wh

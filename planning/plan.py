@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
 from sunsync.datasets.records import Path, PlanWaypoint, PlanWaypoints, PoseStamped
 
 FloatArray = NDArray[np.float64]

@@ -16,10 +16,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-
 from sunsync.datasets.bodies import BODY_CONSTANTS
 from sunsync.datasets.geodesy import EnuFrame
-from sunsync.datasets.rover import integrate_battery_wh, power_balance, wheel_speeds_radps
+from sunsync.datasets.rover import (
+    PowerBalance,
+    integrate_battery_wh,
+    power_balance,
+    wheel_speeds_radps,
+)
 from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.sunlight.table import SunTable
 from sunsync.datasets.terrain import Dem
@@ -60,10 +64,12 @@ def _follow(
     lookahead: float,
     tau: float,
     arrival: float,
+    hold: bool,
 ) -> tuple[FloatArray, int, bool]:
-    """Integrate n_steps of pure pursuit. Returns rows (x, y, yaw, axle, axle_desired,
-    speed, yaw_rate) after each step, the path index reached, and whether the end was."""
-    out = np.empty((n_steps, 7))
+    """Integrate n_steps of pure pursuit (or stand still with `hold`). Returns rows
+    (x, y, yaw, axle, axle_desired, speed, yaw_rate, path_index) after each step, the
+    path index reached, and whether the end was."""
+    out = np.empty((n_steps, 8))
     n = path_xy.shape[0]
     done = False
     for k in range(n_steps):
@@ -85,7 +91,8 @@ def _follow(
         dy_end = path_xy[n - 1, 1] - y
         if target == n - 1 and dx_end * dx_end + dy_end * dy_end < arrival * arrival:
             done = True
-        v = 0.0 if done else path_speed[idx]
+        # the last sample's speed is the stop; drive at the final leg's until arrival
+        v = 0.0 if (done or hold) else path_speed[min(idx, n - 2)]
         tx = path_xy[target, 0] - x
         ty = path_xy[target, 1] - y
         alpha = np.arctan2(ty, tx) - yaw
@@ -111,6 +118,7 @@ def _follow(
         out[k, 4] = desired
         out[k, 5] = v
         out[k, 6] = yaw_rate
+        out[k, 7] = idx
     return out, idx, done
 
 
@@ -129,6 +137,25 @@ class TruthLog:
 
     def array(self, name: str) -> NDArray[np.float64]:
         return np.concatenate(getattr(self, name))
+
+
+@dataclass(frozen=True)
+class _PowerSeries:
+    t_ns: NDArray[np.int64]  # the whole seconds of a chunk
+    index: NDArray[np.intp]  # into the chunk's integration steps
+    balance: PowerBalance
+    energy_wh: FloatArray
+    sun_enu: FloatArray
+
+    def head(self, n: int) -> _PowerSeries:
+        b = self.balance
+        return _PowerSeries(
+            self.t_ns[:n],
+            self.index[:n],
+            PowerBalance(b.solar_w[:n], b.locomotion_w[:n], b.load_w[:n], b.battery_w[:n]),
+            self.energy_wh[:n],
+            self.sun_enu[:n],
+        )
 
 
 @dataclass(frozen=True)
@@ -160,19 +187,25 @@ class KinematicWorld:
         self.sun = sun
         self.slopes = TerrainSlopes.of(dem)
         self.frame = EnuFrame(
-            scenario.site.body, scenario.site.latitude_deg, scenario.site.longitude_deg,
+            scenario.site.body,
+            scenario.site.latitude_deg,
+            scenario.site.longitude_deg,
             scenario.site.elevation_m,
         )
         self.sensors = SensorModel(scenario, self.frame, rng)
         d0 = self.path_xy_m[min(5, len(self.path_xy_m) - 1)] - self.path_xy_m[0]
         self.state = _FollowState(
-            float(self.path_xy_m[0, 0]), float(self.path_xy_m[0, 1]),
-            float(np.arctan2(d0[1], d0[0])), 0.0, 0,
+            float(self.path_xy_m[0, 0]),
+            float(self.path_xy_m[0, 1]),
+            float(np.arctan2(d0[1], d0[0])),
+            0.0,
+            0,
         )
         self.sensor_state = SensorState.start(self.state.x_m, self.state.y_m, self.state.yaw_rad)
         self.t_ns = start_ns
         self.last_power_ns = start_ns
         self.energy_wh = scenario.rover.battery.capacity_wh  # starts full
+        self.browned_out = False  # battery emptied: the drive is off until it recovers to reserve
         self.truth = TruthLog()
 
     @property
@@ -180,33 +213,72 @@ class KinematicWorld:
         return self.state.done
 
     def step(self, duration_s: float) -> Chunk:
-        """Advance up to `duration_s` of mission time (less if the final goal is reached)."""
+        """Advance up to `duration_s` of mission time: less if the final goal is reached,
+        or if the battery runs empty (the drive browns out) or recovers to reserve."""
         sc = self.scenario
         geom = sc.rover.geometry
-        n = max(int(round(duration_s / DT_S)), 1)
+        n = max(round(duration_s / DT_S), 1)
         s = self.state
-        rows, idx, done = _follow(
-            self.path_xy_m, self.path_speed_mps, s.x_m, s.y_m, s.yaw_rad, s.axle_rad,
-            s.path_index, n, DT_S, geom.axle_separation_m, geom.max_axle_angle_rad,
-            LOOKAHEAD_M, AXLE_TIME_CONSTANT_S, ARRIVAL_M,
+        rows, _idx, done = _follow(
+            self.path_xy_m,
+            self.path_speed_mps,
+            s.x_m,
+            s.y_m,
+            s.yaw_rad,
+            s.axle_rad,
+            s.path_index,
+            n,
+            DT_S,
+            geom.axle_separation_m,
+            geom.max_axle_angle_rad,
+            LOOKAHEAD_M,
+            AXLE_TIME_CONSTANT_S,
+            ARRIVAL_M,
+            self.browned_out,
         )
         if done:  # keep the steps up to and including the first stopped one
             stopped = np.flatnonzero(rows[:, 5] == 0.0)
             rows = rows[: int(stopped[0]) + 1] if stopped.size else rows
-        self.state = _FollowState(
-            float(rows[-1, 0]), float(rows[-1, 1]), float(rows[-1, 2]), float(rows[-1, 3]),
-            idx, done,
-        )
         t = self.t_ns + np.round(np.arange(1, len(rows) + 1) * DT_S * 1e9).astype(np.int64)
-        self.t_ns = int(t[-1])
         motion = self._true_motion(t, rows)
+        power = self._power(motion)
+        cut = self._power_event(power.energy_wh)
+        if cut is not None:
+            keep = int(np.searchsorted(t, power.t_ns[cut], side="right"))
+            rows, t, done = rows[:keep], t[:keep], False
+            motion = self._true_motion(t, rows)
+            power = power.head(cut + 1)
+            self.browned_out = not self.browned_out
+        self.state = _FollowState(
+            float(rows[-1, 0]),
+            float(rows[-1, 1]),
+            float(rows[-1, 2]),
+            float(rows[-1, 3]),
+            int(rows[-1, 7]),
+            done,
+        )
+        self.t_ns = int(t[-1])
+        self.energy_wh = float(power.energy_wh[-1])
+        self.last_power_ns = int(power.t_ns[-1])
+        self._log(motion, power)
         records = self.sensors.records(motion, self.sensor_state)
-        records += self._power(motion)
+        records += self.sensors.power_records(power.t_ns, power.balance, power.energy_wh)
         return Chunk(self.t_ns, records, bool(np.any(rows[:, 5] > 0.0)))
 
-    def run(self, chunk_s: float = 600.0) -> Iterator[Chunk]:
-        while not self.done:
-            yield self.step(chunk_s)
+    def _power_event(self, energy_wh: FloatArray) -> int | None:
+        """Index of the 1 Hz sample where the battery runs empty and the low-voltage
+        disconnect drops every load (the rover halts), or, when disconnected, where the
+        battery is back at reserve and the loads reconnect."""
+        if self.browned_out:
+            hit = np.flatnonzero(energy_wh >= self.scenario.rover.battery.reserve_wh)
+        else:
+            hit = np.flatnonzero(energy_wh <= 0.0)
+        return int(hit[0]) if hit.size else None
+
+    def run(self, until_ns: int, chunk_s: float = 600.0) -> Iterator[Chunk]:
+        """Chunks until the final goal is reached or mission time reaches `until_ns`."""
+        while not self.done and self.t_ns < until_ns:
+            yield self.step(min(chunk_s, (until_ns - self.t_ns) / 1e9))
 
     def _true_motion(self, t: NDArray[np.int64], rows: FloatArray) -> TrueMotion:
         x, y, yaw = rows[:, 0], rows[:, 1], rows[:, 2]
@@ -215,17 +287,28 @@ class KinematicWorld:
         geom = self.scenario.rover.geometry
         wheels = wheel_speeds_radps(rows[:, 5], rows[:, 3], rows[:, 3], geom)
         return TrueMotion(
-            t_ns=t, dt_s=DT_S, x_m=x, y_m=y, z_m=np.nan_to_num(z), yaw_rad=yaw,
-            pitch_rad=-along, roll_rad=across, slope_along_rad=along, slope_across_rad=across,
-            axle_rad=rows[:, 3], speed_mps=rows[:, 5], yaw_rate_radps=rows[:, 6],
+            t_ns=t,
+            dt_s=DT_S,
+            x_m=x,
+            y_m=y,
+            z_m=np.nan_to_num(z),
+            yaw_rad=yaw,
+            pitch_rad=-along,
+            roll_rad=across,
+            slope_along_rad=along,
+            slope_across_rad=across,
+            axle_rad=rows[:, 3],
+            speed_mps=rows[:, 5],
+            yaw_rate_radps=rows[:, 6],
             wheel_radps=wheels,
         )
 
-    def _power(self, m: TrueMotion) -> list[tuple[str, object]]:
+    def _power(self, m: TrueMotion) -> _PowerSeries:
         """True power at 1 Hz: the scenario's true environment through the shared equations."""
         sc = self.scenario
         env = sc.true
         one_hz = np.flatnonzero(np.diff(m.t_ns // 1_000_000_000, prepend=-1) > 0)
+        one_hz = one_hz[m.t_ns[one_hz] % 1_000_000_000 == 0]
         t = m.t_ns[one_hz]
         sun = self.sun.at(t)
         bal = power_balance(
@@ -237,21 +320,30 @@ class KinematicWorld:
             sun_enu=sun.sun_enu,
             direct_normal_w_m2=sun.direct_normal_w_m2,
             diffuse_horizontal_w_m2=sun.diffuse_horizontal_w_m2,
-            yaw_rad=m.yaw_rad[one_hz], pitch_rad=m.pitch_rad[one_hz], roll_rad=m.roll_rad[one_hz],
+            yaw_rad=m.yaw_rad[one_hz],
+            pitch_rad=m.pitch_rad[one_hz],
+            roll_rad=m.roll_rad[one_hz],
             speed_mps=m.speed_mps[one_hz],
-            slope_along_rad=m.slope_along_rad[one_hz], slope_across_rad=m.slope_across_rad[one_hz],
+            slope_along_rad=m.slope_along_rad[one_hz],
+            slope_across_rad=m.slope_across_rad[one_hz],
         )
+        if self.browned_out:  # the low-voltage disconnect has dropped every load
+            zero = np.zeros_like(bal.load_w)
+            bal = PowerBalance(
+                bal.solar_w, zero, zero, bal.solar_w * env.power_conversion_efficiency
+            )
         dt_s = np.diff(np.concatenate([[self.last_power_ns], t])) / 1e9
         energy = integrate_battery_wh(self.energy_wh, bal.battery_w, dt_s, sc.rover.battery)
-        self.energy_wh = float(energy[-1])
-        self.last_power_ns = int(t[-1])
+        return _PowerSeries(t, one_hz, bal, energy, sun.sun_enu)
+
+    def _log(self, m: TrueMotion, p: _PowerSeries) -> None:
         log = self.truth
-        log.t_ns.append(t)
-        log.xyz_m.append(np.column_stack([m.x_m[one_hz], m.y_m[one_hz], m.z_m[one_hz]]))
-        log.yaw_rad.append(m.yaw_rad[one_hz])
-        log.speed_mps.append(m.speed_mps[one_hz])
-        log.energy_wh.append(energy)
-        log.solar_w.append(bal.solar_w)
-        log.load_w.append(bal.load_w)
-        log.sun_enu.append(sun.sun_enu)
-        return self.sensors.power_records(t, bal, energy)
+        i = p.index
+        log.t_ns.append(p.t_ns)
+        log.xyz_m.append(np.column_stack([m.x_m[i], m.y_m[i], m.z_m[i]]))
+        log.yaw_rad.append(m.yaw_rad[i])
+        log.speed_mps.append(m.speed_mps[i])
+        log.energy_wh.append(p.energy_wh)
+        log.solar_w.append(p.balance.solar_w)
+        log.load_w.append(p.balance.load_w)
+        log.sun_enu.append(p.sun_enu)

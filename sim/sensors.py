@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
+from scipy.spatial.transform import Rotation
 from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import (
     BatteryState,
@@ -70,20 +70,13 @@ class SensorState:
 
 
 def quat_from_rpy(roll: FloatArray, pitch: FloatArray, yaw: FloatArray) -> FloatArray:
-    """(w, x, y, z) for ZYX angles, shape (N, 4)."""
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return np.column_stack([
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ])
+    """(w, x, y, z) for ZYX (yaw, pitch, roll) angles, shape (N, 4)."""
+    angles = np.column_stack([yaw, pitch, roll])
+    return np.asarray(Rotation.from_euler("ZYX", angles).as_quat(scalar_first=True))
 
 
 def _on_period(t_ns: NDArray[np.int64], rate_hz: float) -> NDArray[np.intp]:
-    period = int(round(1e9 / rate_hz))
+    period = round(1e9 / rate_hz)
     return np.flatnonzero(t_ns % period == 0)
 
 
@@ -117,7 +110,9 @@ class SensorModel:
         dticks = np.diff(np.vstack([state.last_ticks, ticks]), axis=0)
         state.last_ticks = ticks[-1].copy()
         wheel_meas = dticks / self.ticks_per_rad / period_s
-        axle_meas = m.axle_rad[idx] + sc.sensors.axle_angle_sigma_rad * self.rng.standard_normal(idx.size)
+        axle_meas = m.axle_rad[idx] + sc.sensors.axle_angle_sigma_rad * self.rng.standard_normal(
+            idx.size
+        )
         vx, vy, wz = body_twist(wheel_meas, axle_meas, geom)
         # dead reckoning in `odom`, midpoint heading
         yaw0 = state.odom_xy_yaw[2]
@@ -137,34 +132,77 @@ class SensorModel:
             i = int(idx[k])
             tk = int(t[k])
             twist_cov = _diag36(var_v[k], var_v[k], 1e6, 1e6, 1e6, (var_v[k] / 4.0))
-            out.append((
-                "/wheel_odom",
-                Odometry(tk, "odom", "base_link", (float(x[k]), float(y[k]), 0.0),
-                         tuple(q_odom[k]), (float(vx[k]), float(vy[k]), 0.0),
-                         (0.0, 0.0, float(wz[k])), ZERO_COV36, twist_cov),
-            ))
-            out.append((
-                "/ground_truth/odometry",
-                Odometry(tk, "map", "base_link",
-                         (float(m.x_m[i]), float(m.y_m[i]), float(m.z_m[i])), tuple(q_true[k]),
-                         (float(m.speed_mps[i]), 0.0, 0.0), (0.0, 0.0, float(m.yaw_rate_radps[i])),
-                         ZERO_COV36, ZERO_COV36),
-            ))
-            out.append((
-                "/joint_states",
-                JointStates(tk, JOINTS,
-                            (*(float(v) for v in ticks[k] / self.ticks_per_rad), float(axle_meas[k]), 0.0),
-                            (*(float(v) for v in wheel_meas[k]), 0.0, 0.0), ()),
-            ))
-            out.append((
-                "/tf",
-                TfMessage((
-                    TransformStamped(tk, "odom", "base_link", (float(x[k]), float(y[k]), 0.0),
-                                     tuple(q_odom[k])),
-                    TransformStamped(tk, "base_link", "front_axle", (pivot, 0.0, 0.0),
-                                     (float(np.cos(half[k])), 0.0, 0.0, float(np.sin(half[k])))),
-                )),
-            ))
+            out.append(
+                (
+                    "/wheel_odom",
+                    Odometry(
+                        tk,
+                        "odom",
+                        "base_link",
+                        (float(x[k]), float(y[k]), 0.0),
+                        tuple(q_odom[k]),
+                        (float(vx[k]), float(vy[k]), 0.0),
+                        (0.0, 0.0, float(wz[k])),
+                        ZERO_COV36,
+                        twist_cov,
+                    ),
+                )
+            )
+            out.append(
+                (
+                    "/ground_truth/odometry",
+                    Odometry(
+                        tk,
+                        "map",
+                        "base_link",
+                        (float(m.x_m[i]), float(m.y_m[i]), float(m.z_m[i])),
+                        tuple(q_true[k]),
+                        (float(m.speed_mps[i]), 0.0, 0.0),
+                        (0.0, 0.0, float(m.yaw_rate_radps[i])),
+                        ZERO_COV36,
+                        ZERO_COV36,
+                    ),
+                )
+            )
+            out.append(
+                (
+                    "/joint_states",
+                    JointStates(
+                        tk,
+                        JOINTS,
+                        (
+                            *(float(v) for v in ticks[k] / self.ticks_per_rad),
+                            float(axle_meas[k]),
+                            0.0,
+                        ),
+                        (*(float(v) for v in wheel_meas[k]), 0.0, 0.0),
+                        (),
+                    ),
+                )
+            )
+            out.append(
+                (
+                    "/tf",
+                    TfMessage(
+                        (
+                            TransformStamped(
+                                tk,
+                                "odom",
+                                "base_link",
+                                (float(x[k]), float(y[k]), 0.0),
+                                tuple(q_odom[k]),
+                            ),
+                            TransformStamped(
+                                tk,
+                                "base_link",
+                                "front_axle",
+                                (pivot, 0.0, 0.0),
+                                (float(np.cos(half[k])), 0.0, 0.0, float(np.sin(half[k]))),
+                            ),
+                        )
+                    ),
+                )
+            )
         return out
 
     def _gnss(self, m: TrueMotion) -> Records:
@@ -187,12 +225,22 @@ class SensorModel:
         idx = _on_period(m.t_ns, s.tilt_rate_hz)
         noise = s.tilt_sigma_rad * self.rng.standard_normal((idx.size, 2))
         return [
-            ("/tilt", Tilt(int(m.t_ns[i]), "base_link", float(m.roll_rad[i] + nr),
-                           float(m.pitch_rad[i] + npt), s.tilt_sigma_rad**2))
+            (
+                "/tilt",
+                Tilt(
+                    int(m.t_ns[i]),
+                    "base_link",
+                    float(m.roll_rad[i] + nr),
+                    float(m.pitch_rad[i] + npt),
+                    s.tilt_sigma_rad**2,
+                ),
+            )
             for i, (nr, npt) in zip(idx, noise, strict=True)
         ]
 
-    def power_records(self, t_ns: NDArray[np.int64], bal: PowerBalance, energy_wh: FloatArray) -> Records:
+    def power_records(
+        self, t_ns: NDArray[np.int64], bal: PowerBalance, energy_wh: FloatArray
+    ) -> Records:
         """Both buses share the battery energy equally; voltage follows state of charge."""
         sc = self.scenario
         cap_wh = sc.rover.battery.capacity_wh
@@ -203,17 +251,33 @@ class SensorModel:
             volts = EMPTY_BUS_V + (FULL_BUS_V - EMPTY_BUS_V) * soc
             amps = float(bal.battery_w[k]) / 2 / volts
             for bus in ("bus_a", "bus_b"):
-                out.append((
-                    f"/power/{bus}",
-                    BatteryState(int(t), bus, volts, amps, float(energy_wh[k]) / 2 / NOMINAL_BUS_V,
-                                 cap_wh / 2 / NOMINAL_BUS_V, soc),
-                ))
+                out.append(
+                    (
+                        f"/power/{bus}",
+                        BatteryState(
+                            int(t),
+                            bus,
+                            volts,
+                            amps,
+                            float(energy_wh[k]) / 2 / NOMINAL_BUS_V,
+                            cap_wh / 2 / NOMINAL_BUS_V,
+                            soc,
+                        ),
+                    )
+                )
             half = float(bal.solar_w[k]) / 2
-            out.append((
-                "/power/telemetry",
-                PowerTelemetry(int(t), (half, half), (half * eta, half * eta),
-                               float(bal.load_w[k]), float(bal.locomotion_w[k])),
-            ))
+            out.append(
+                (
+                    "/power/telemetry",
+                    PowerTelemetry(
+                        int(t),
+                        (half, half),
+                        (half * eta, half * eta),
+                        float(bal.load_w[k]),
+                        float(bal.locomotion_w[k]),
+                    ),
+                )
+            )
         return out
 
 

@@ -55,12 +55,18 @@ def _print_json(payload: Any) -> None:
 @mission_app.command("run")
 @one_line_errors
 def mission_run(
-    scenario: Annotated[str, typer.Option(help="Embedded scenario name or a scenario TOML path.")] = "devon-2001",
-    fidelity: Annotated[str, typer.Option(help="World fidelity: 'kinematic' (the only one so far).")] = "kinematic",
-    seed: Annotated[int | None, typer.Option(help="Seed for sensor noise; default: the scenario's.")] = None,
-    out: Annotated[Path, typer.Option(help="Output directory for the bag, report and summary.json.")] = Path(
-        "runs/mission"
-    ),
+    scenario: Annotated[
+        str, typer.Option(help="Embedded scenario name or a scenario TOML path.")
+    ] = "devon-2001",
+    fidelity: Annotated[
+        str, typer.Option(help="World fidelity: 'kinematic' (the only one so far).")
+    ] = "kinematic",
+    seed: Annotated[
+        int | None, typer.Option(help="Seed for sensor noise; default: the scenario's.")
+    ] = None,
+    out: Annotated[
+        Path, typer.Option(help="Output directory for the bag, report and summary.json.")
+    ] = Path("runs/mission"),
     json_out: JsonFlag = False,
 ) -> None:
     """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""
@@ -75,15 +81,21 @@ def mission_run(
             f"unknown --fidelity '{fidelity}'; choose one of {[f.value for f in Fidelity]}"
         ) from None
     with Progress(
-        TextColumn("[bold]mission[/bold]"), BarColumn(),
-        TextColumn("{task.fields[hours]}"), TimeRemainingColumn(),
-        transient=True, console=None if not json_out else _stderr_console(),
+        TextColumn("[bold]mission[/bold]"),
+        BarColumn(),
+        TextColumn("{task.fields[hours]}"),
+        TimeRemainingColumn(),
+        transient=True,
+        console=None if not json_out else _stderr_console(),
     ) as progress:
         task = progress.add_task("mission", total=1.0, hours="planning")
 
         def on_progress(done_s: float, total_s: float) -> None:
-            progress.update(task, completed=done_s / max(total_s, 1.0),
-                            hours=f"{done_s / 3600:.1f} / {total_s / 3600:.1f} h mission time")
+            progress.update(
+                task,
+                completed=done_s / max(total_s, 1.0),
+                hours=f"{done_s / 3600:.1f} / {total_s / 3600:.1f} h mission time",
+            )
 
         result = run_mission(scenario, out, fid, seed, on_progress)
     s = result.summary
@@ -91,8 +103,9 @@ def mission_run(
         _print_json(s)
         return
     typer.echo(
-        f"{s['scenario']} ({s['fidelity']}, seed {s['seed']}): drove {s['distance_m'] / 1000:.2f} km in "
-        f"{s['duration_s'] / 3600:.2f} h of mission time ({s['wall_s']:.0f} s wall)\n"
+        f"{s['scenario']} ({s['fidelity']}, seed {s['seed']}): "
+        f"drove {s['distance_m'] / 1000:.2f} km in {s['duration_s'] / 3600:.2f} h "
+        f"of mission time ({s['wall_s']:.0f} s wall)\n"
         f"battery: start {s['battery_start_wh']:.0f} Wh, end {s['battery_end_wh']:.0f} Wh, "
         f"min {s['battery_min_wh']:.0f} Wh (reserve {s['reserve_wh']:.0f} Wh)\n"
         f"localization ATE (unaligned): {s['ate_rmse_m']:.3f} m\n"
@@ -127,7 +140,7 @@ def scenario_show(
     name: Annotated[str, typer.Argument(help="Embedded scenario name or a scenario TOML path.")],
     json_out: JsonFlag = False,
 ) -> None:
-    """Show a scenario's parameters, each with its source (paper section) or the reason it is assumed."""
+    """Show a scenario's parameters, each with its source or the reason it is assumed."""
     import tomllib
 
     from sunsync.datasets.scenarios import load_scenario
@@ -135,13 +148,23 @@ def scenario_show(
     sc = load_scenario(name)
     doc = tomllib.loads(Path(sc.source).read_text(encoding="utf-8"))
     params = {
-        field: {"value": doc[field.split(".")[0]][field.split(".")[1]]["value"],
-                "status": p.status, "note": p.note}
+        field: {
+            "value": doc[field.split(".")[0]][field.split(".")[1]]["value"],
+            "status": p.status,
+            "note": p.note,
+        }
         for field, p in sc.provenance.items()
     }
     if json_out:
-        _print_json({"name": sc.name, "description": sc.description, "source": sc.source,
-                     "seed": sc.seed, "parameters": params})
+        _print_json(
+            {
+                "name": sc.name,
+                "description": sc.description,
+                "source": sc.source,
+                "seed": sc.seed,
+                "parameters": params,
+            }
+        )
         return
     typer.echo(f"{sc.name}: {sc.description}\nsource: {sc.source}\nseed: {sc.seed}\n")
     width = max(len(f) for f in params)
@@ -154,7 +177,9 @@ def scenario_show(
 @bags_app.command("info")
 @one_line_errors
 def bags_info(
-    bag: Annotated[Path, typer.Argument(help="A ROS 2 bag (folder, .mcap or .db3) or a ROS 1 .bag.")],
+    bag: Annotated[
+        Path, typer.Argument(help="A ROS 2 bag (folder, .mcap or .db3) or a ROS 1 .bag.")
+    ],
     json_out: JsonFlag = False,
 ) -> None:
     """Topics, types, message counts, rates and duration of a bag, like `ros2 bag info`."""

@@ -36,7 +36,7 @@ from sunsync.planning.plan import Plan
 from sunsync.sim.kinematic import KinematicWorld, TruthLog
 
 CHUNK_S = 600.0  # mission time advanced per world step (and per progress update)
-PLAN_HORIZON_S = 86_400.0  # the Sun table covers the start window plus one day
+TIME_LIMIT_S = 172_800.0  # a mission not home this long after its planned start is stopped
 
 
 class Fidelity(enum.Enum):
@@ -71,6 +71,14 @@ def run_mission(
 ) -> MissionOutputs:
     """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time."""
     wall0 = time.perf_counter()
+    stages: dict[str, float] = {}
+    mark = [time.perf_counter()]
+
+    def lap(name: str) -> None:
+        now = time.perf_counter()
+        stages[name] = stages.get(name, 0.0) + now - mark[0]
+        mark[0] = now
+
     scenario = load_scenario(scenario_name)
     seed = scenario.seed if seed is None else seed
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -80,12 +88,17 @@ def run_mission(
 
     terrain = load_terrain(scenario)
     dem = terrain.dem
+    lap("terrain")
     m = scenario.mission
     sun = SunTable.build(
-        Ephemeris(), scenario.site, m.start_window_open_ns,
-        m.start_window_open_ns + int((m.start_window_s + PLAN_HORIZON_S) * 1e9),
+        Ephemeris(),
+        scenario.site,
+        m.start_window_open_ns,
+        m.start_window_open_ns + int((m.start_window_s + TIME_LIMIT_S) * 1e9),
     )
+    lap("sun_table")
     plan = plan_baseline(scenario, dem, sun)
+    lap("plan")
     world = KinematicWorld(
         scenario, dem, plan.xy_m, plan.speed_mps, plan.start_ns, sun, np.random.default_rng(seed)
     )
@@ -96,7 +109,10 @@ def run_mission(
     with BagWriter(bag_path, Storage.MCAP, PROFILES["mission"]) as bag:
         bag.write("/plan", plan.path_record())
         bag.write("/plan/waypoints", plan.waypoints_record())
-        for chunk in world.run(CHUNK_S):
+        lap("world")
+        until_ns = plan.start_ns + int(TIME_LIMIT_S * 1e9)
+        for chunk in world.run(until_ns, CHUNK_S):
+            lap("world")
             bag.driving = chunk.driving
             for topic, record in chunk.records:
                 bag.write(topic, record)
@@ -109,13 +125,19 @@ def run_mission(
             if on_progress is not None:
                 done_s = (chunk.t_end_ns - plan.start_ns) / 1e9
                 on_progress(min(done_s, expected_s), expected_s)
+            lap("bag_write")
         frame = EnuFrame(
-            scenario.site.body, scenario.site.latitude_deg, scenario.site.longitude_deg,
+            scenario.site.body,
+            scenario.site.latitude_deg,
+            scenario.site.longitude_deg,
             scenario.site.elevation_m,
         )
         fused = fuse_batch(gnss, odom, frame)
+        lap("fusion")
+        bag.driving = True  # keyframes are already sparse while parked (one per heartbeat)
         for record in fused.records():
             bag.write("/localization/odometry", record)
+    lap("bag_write")
 
     gt_t = np.array([o.t_ns for o in truth_odom], dtype=np.int64)
     gt_xyz = np.array([o.position_m for o in truth_odom], dtype=np.float64)
@@ -124,8 +146,12 @@ def run_mission(
     from sunsync.report import write_report  # deferred: matplotlib is slow to import
 
     report_path = write_report(out_dir, scenario, dem, plan, world.truth, fused, ate)
+    lap("report")
     summary = _summary(scenario, fidelity, seed, plan, world.truth, ate, bag_path, report_path)
+    summary["reached_final_goal"] = world.done
     summary["localization_keyframes"] = len(fused.t_ns)
+    summary["bag_bytes"] = sum(p.stat().st_size for p in bag_path.rglob("*") if p.is_file())
+    summary["stage_wall_s"] = {k: round(v, 3) for k, v in stages.items()}
     summary["wall_s"] = round(time.perf_counter() - wall0, 2)
     summary_path = out_dir / "summary.json"
     write_json_atomic(summary_path, summary)

@@ -13,24 +13,25 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
 
-from sunsync.datasets.rover import sun_panel_azimuth_rad  # noqa: E402
-from sunsync.datasets.scenarios import Scenario  # noqa: E402
-from sunsync.datasets.terrain import Dem, hillshade  # noqa: E402
-from sunsync.localization.fusion import FusedTrajectory  # noqa: E402
-from sunsync.planning.plan import Plan  # noqa: E402
-from sunsync.sim.kinematic import TruthLog  # noqa: E402
+from sunsync.datasets.rover import sun_panel_azimuth_rad
+from sunsync.datasets.scenarios import Scenario
+from sunsync.datasets.terrain import Dem, hillshade
+from sunsync.localization.fusion import FusedTrajectory
+from sunsync.planning.plan import Plan
+from sunsync.sim.kinematic import TruthLog
 
 
 def _hours(t_ns: np.ndarray, t0_ns: int) -> np.ndarray:
     return (np.asarray(t_ns) - t0_ns) / 3.6e12
 
 
-def route_figure(scenario: Scenario, dem: Dem, plan: Plan, truth: TruthLog,
-                 fused: FusedTrajectory) -> Figure:
+def route_figure(
+    scenario: Scenario, dem: Dem, plan: Plan, truth: TruthLog, fused: FusedTrajectory
+) -> Figure:
     fig, ax = plt.subplots(figsize=(8, 7.5), dpi=110)
     xmin, xmax, ymin, ymax = dem.extent_xy_m
     shade = hillshade(dem.elevation_m, dem.cell_size_m)
@@ -38,12 +39,22 @@ def route_figure(scenario: Scenario, dem: Dem, plan: Plan, truth: TruthLog,
     xyz = np.concatenate(truth.xyz_m)
     ax.plot(plan.xy_m[:, 0], plan.xy_m[:, 1], color="tab:orange", lw=2.5, label="plan")
     ax.plot(xyz[:, 0], xyz[:, 1], color="white", lw=1.0, label="driven (truth)")
-    ax.plot(fused.position_m[:, 0], fused.position_m[:, 1], color="tab:cyan", lw=0.8, ls="--",
-            label="fused (GTSAM)")
+    ax.plot(
+        fused.position_m[:, 0],
+        fused.position_m[:, 1],
+        color="tab:cyan",
+        lw=0.8,
+        ls="--",
+        label="fused (GTSAM)",
+    )
     goals = np.array(scenario.mission.goals_xy_m)
-    ax.scatter(goals[:, 0], goals[:, 1], s=28, color="black", edgecolor="white", zorder=5, label="goals")
+    ax.scatter(
+        goals[:, 0], goals[:, 1], s=28, color="black", edgecolor="white", zorder=5, label="goals"
+    )
     sx, sy = scenario.mission.start_xy_m
-    ax.scatter([sx], [sy], s=90, marker="*", color="gold", edgecolor="black", zorder=6, label="start")
+    ax.scatter(
+        [sx], [sy], s=90, marker="*", color="gold", edgecolor="black", zorder=6, label="start"
+    )
     pad = 300.0
     allx = np.concatenate([plan.xy_m[:, 0], goals[:, 0]])
     ally = np.concatenate([plan.xy_m[:, 1], goals[:, 1]])
@@ -59,9 +70,15 @@ def route_figure(scenario: Scenario, dem: Dem, plan: Plan, truth: TruthLog,
 def battery_figure(scenario: Scenario, plan: Plan, truth: TruthLog) -> Figure:
     fig, ax = plt.subplots(figsize=(9, 4), dpi=110)
     t0 = plan.start_ns
-    ax.plot(_hours(plan.t_ns, t0), plan.energy_wh, label="planned (predicted model)", color="tab:orange")
-    ax.plot(_hours(truth.array("t_ns"), t0), truth.array("energy_wh"), label="actual (true world)",
-            color="tab:blue")
+    ax.plot(
+        _hours(plan.t_ns, t0), plan.energy_wh, label="planned (predicted model)", color="tab:orange"
+    )
+    ax.plot(
+        _hours(truth.array("t_ns"), t0),
+        truth.array("energy_wh"),
+        label="actual (true world)",
+        color="tab:blue",
+    )
     battery = scenario.rover.battery
     ax.axhline(battery.reserve_wh, color="tab:red", ls=":", label="reserve")
     ax.axhline(battery.capacity_wh, color="gray", ls=":", lw=0.8)
@@ -78,11 +95,21 @@ def pointing_figure(plan: Plan, truth: TruthLog) -> Figure:
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), dpi=110, sharey=True)
     bins = np.arange(-180, 181, 10)
     driving = truth.array("speed_mps") > 0
-    executed = np.degrees(sun_panel_azimuth_rad(np.concatenate(truth.sun_enu), truth.array("yaw_rad")))
+    executed = np.degrees(
+        sun_panel_azimuth_rad(np.concatenate(truth.sun_enu), truth.array("yaw_rad"))
+    )
     planned = np.degrees(plan_pointing_rad(plan, truth))
-    for ax, data, title in ((axes[0], planned, "planned"), (axes[1], executed[driving], "executed")):
+    for ax, data, title in (
+        (axes[0], planned, "planned"),
+        (axes[1], executed[driving], "executed"),
+    ):
         weights = np.full(data.shape, 100.0 / max(data.size, 1))
-        ax.hist(data, bins=bins, weights=weights, color="tab:orange" if title == "planned" else "tab:blue")
+        ax.hist(
+            data,
+            bins=bins,
+            weights=weights,
+            color="tab:orange" if title == "planned" else "tab:blue",
+        )
         ax.set_title(f"{title} (driving time)")
         ax.set_xlabel("Sun to panel angle (deg; + Sun forward, - aft)")
     axes[0].set_ylabel("% of traverse")
@@ -124,8 +151,10 @@ def write_report(
 ) -> Path:
     """Write figures/*.png and report.html (figures embedded) into out_dir."""
     figures = {
-        "route": ("Route over hillshade: plan, driven path and fused estimate",
-                  route_figure(scenario, dem, plan, truth, fused)),
+        "route": (
+            "Route over hillshade: plan, driven path and fused estimate",
+            route_figure(scenario, dem, plan, truth, fused),
+        ),
         "battery": ("Battery energy, planned and actual", battery_figure(scenario, plan, truth)),
         "pointing": ("Sun-to-panel pointing (Fig. 26)", pointing_figure(plan, truth)),
     }
@@ -148,17 +177,25 @@ def write_report(
         ("Planner", plan.planner),
         ("Distance driven", f"{dist / 1000:.2f} km (plan {plan.distance_m / 1000:.2f} km)"),
         ("Mission time", f"{(int(truth.array('t_ns')[-1]) - plan.start_ns) / 3.6e12:.2f} h"),
-        ("Battery start / end / min", f"{scenario.rover.battery.capacity_wh:.0f} / {energy[-1]:.0f} / "
-                                      f"{energy.min():.0f} Wh (reserve {scenario.rover.battery.reserve_wh:.0f})"),
-        ("Mean solar input / load", f"{truth.array('solar_w').mean():.0f} W / {truth.array('load_w').mean():.0f} W"
-                                    " (paper, section 3.2: 144 W / 113 W)"),
+        (
+            "Battery start / end / min",
+            f"{scenario.rover.battery.capacity_wh:.0f} / {energy[-1]:.0f} / "
+            f"{energy.min():.0f} Wh (reserve {scenario.rover.battery.reserve_wh:.0f})",
+        ),
+        (
+            "Mean solar input / load",
+            f"{truth.array('solar_w').mean():.0f} W / {truth.array('load_w').mean():.0f} W"
+            " (paper, section 3.2: 144 W / 113 W)",
+        ),
         ("Localization ATE (unaligned, map)", f"{ate_m:.3f} m over {len(fused.t_ns)} keyframes"),
     ]
     table = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows)
+    title = f"sunsync mission report: {html.escape(scenario.name)}"
     page = f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>sunsync mission report: {html.escape(scenario.name)}</title>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
 <style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}
-table{{border-collapse:collapse}}th,td{{text-align:left;padding:4px 12px;border-bottom:1px solid #ddd}}
+table{{border-collapse:collapse}}
+th,td{{text-align:left;padding:4px 12px;border-bottom:1px solid #ddd}}
 img{{max-width:100%}}figure{{margin:2em 0}}</style></head>
 <body><h1>Mission report: {html.escape(scenario.name)}</h1>
 <p>{html.escape(scenario.description)}</p>

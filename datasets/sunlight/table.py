@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
 from sunsync.datasets.sunlight.ephemeris import Ephemeris, Site, sun_direction_enu
 from sunsync.datasets.sunlight.flux import clear_sky_irradiance
 

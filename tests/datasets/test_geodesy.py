@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from sunsync.datasets.bodies import Body
 from sunsync.datasets.geodesy import EnuFrame
 

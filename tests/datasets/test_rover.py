@@ -4,7 +4,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-
 from sunsync.datasets.rover import (
     BatteryParams,
     LocomotionParams,
@@ -23,8 +22,11 @@ from sunsync.datasets.rover import (
 )
 
 GEOM = RoverGeometry(
-    axle_separation_m=2.0, track_width_m=1.6, wheel_radius_m=0.33,
-    max_axle_angle_rad=np.radians(45), panel_normal_elevation_rad=np.radians(21),
+    axle_separation_m=2.0,
+    track_width_m=1.6,
+    wheel_radius_m=0.33,
+    max_axle_angle_rad=np.radians(45),
+    panel_normal_elevation_rad=np.radians(21),
 )
 
 
@@ -56,8 +58,10 @@ def test_wheel_speeds_match_fig7_literally() -> None:
     rr = lambda t: np.sqrt(rb(t) ** 2 + (L / 2) ** 2)  # noqa: E731
     rev_s = v / (2 * np.pi * r)
     expected_rev_s = [
-        rev_s * (rs(td) - B / 2) / rr(td), rev_s * (rs(td) + B / 2) / rr(td),
-        rev_s * (rb(ta) - B / 2) / rr(ta), rev_s * (rb(ta) + B / 2) / rr(ta),
+        rev_s * (rs(td) - B / 2) / rr(td),
+        rev_s * (rs(td) + B / 2) / rr(td),
+        rev_s * (rb(ta) - B / 2) / rr(ta),
+        rev_s * (rb(ta) + B / 2) / rr(ta),
     ]
     got = wheel_speeds_radps(v, td, ta, GEOM)
     np.testing.assert_allclose(got, 2 * np.pi * np.array(expected_rev_s), rtol=1e-12)
@@ -109,15 +113,18 @@ def test_locomotion_power_is_in_the_papers_range() -> None:
 
 
 def test_battery_integration_matches_a_plain_loop() -> None:
-    params = BatteryParams(capacity_wh=350.0, charge_efficiency=0.9, discharge_efficiency=0.85,
-                           reserve_wh=70.0)
+    params = BatteryParams(
+        capacity_wh=350.0, charge_efficiency=0.9, discharge_efficiency=0.85, reserve_wh=70.0
+    )
     rng = np.random.default_rng(3)
     power = rng.normal(0.0, 300.0, 500)
     e, expected = 200.0, []
     for p in power:
         e = battery_step_wh(e, p, 60.0, params)
         expected.append(e)
-    np.testing.assert_allclose(integrate_battery_wh(200.0, power, 60.0, params), expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        integrate_battery_wh(200.0, power, 60.0, params), expected, rtol=0, atol=1e-9
+    )
     assert max(expected) <= 350.0 and min(expected) >= 0.0
     # charging 100 W for an hour stores 90 Wh; discharging 85 W for an hour removes 100 Wh
     assert battery_step_wh(100.0, 100.0, 3600.0, params) == pytest.approx(190.0)

@@ -4,7 +4,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from sunsync.datasets.errors import ScenarioError, ScenarioNotFound
 from sunsync.datasets.scenarios import load_scenario, scenario_names
 
@@ -44,21 +43,34 @@ def test_missing_scenario() -> None:
 def test_malformed_toml_names_the_file(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("[scenario\nname = 1")
-    with pytest.raises(ScenarioError, match="bad.toml"):
+    with pytest.raises(ScenarioError, match=r"bad\.toml"):
         load_scenario(bad)
 
 
 @pytest.mark.parametrize(
     ("old", "new", "field"),
     [
-        ('mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
-         'mass_kg = { value = -1.0, status = "sourced", ref = "Table 1" }', "rover.mass_kg"),
-        ('mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
-         'mass_kg = { value = 156.0, status = "guessed", ref = "Table 1" }', "rover.mass_kg"),
-        ('mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
-         'mass_kgs = { value = 156.0, status = "sourced", ref = "Table 1" }', "rover.mass_kg"),
-        ('gear_ratio = { value = 80.0, status = "sourced", ref = "section 2.1: harmonic drive 80:1" }',
-         'gear_ratio = { value = 80.0, status = "assumed" }', "rover.gear_ratio"),
+        (
+            'mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
+            'mass_kg = { value = -1.0, status = "sourced", ref = "Table 1" }',
+            "rover.mass_kg",
+        ),
+        (
+            'mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
+            'mass_kg = { value = 156.0, status = "guessed", ref = "Table 1" }',
+            "rover.mass_kg",
+        ),
+        (
+            'mass_kg = { value = 156.0, status = "sourced", ref = "Table 1" }',
+            'mass_kgs = { value = 156.0, status = "sourced", ref = "Table 1" }',
+            "rover.mass_kg",
+        ),
+        (
+            'gear_ratio = { value = 80.0, status = "sourced", '
+            'ref = "section 2.1: harmonic drive 80:1" }',
+            'gear_ratio = { value = 80.0, status = "assumed" }',
+            "rover.gear_ratio",
+        ),
     ],
 )
 def test_bad_field_is_named(tmp_path: Path, old: str, new: str, field: str) -> None:

@@ -1,0 +1,3 @@
+# The mission plan with times, speeds, energies and actions (sunsync /plan/waypoints).
+std_msgs/Header header
+PlanWaypoint[] waypoints

@@ -1,0 +1,129 @@
+"""The CLI: help everywhere, JSON where results are produced, one-line errors."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from scenario_helpers import SYNTHETIC_KEYS, small_scenario
+
+from sunsync.cli import app
+
+runner = CliRunner()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        [],
+        ["mission"],
+        ["mission", "run"],
+        ["scenario"],
+        ["scenario", "list"],
+        ["scenario", "show"],
+        ["bags"],
+        ["bags", "info"],
+    ],
+)
+def test_every_command_has_help(args: list[str]) -> None:
+    result = runner.invoke(app, [*args, "--help"])
+    assert result.exit_code == 0
+    assert "Usage" in result.output
+
+
+def _one_line_error(args: list[str], expect: str) -> None:
+    result = runner.invoke(app, args)
+    assert result.exit_code == 1, result.output
+    lines = [ln for ln in result.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
+    assert expect in lines[0]
+    assert "Traceback" not in result.output
+
+
+def test_missing_scenario() -> None:
+    _one_line_error(["scenario", "show", "no-such-place"], "no-such-place")
+    _one_line_error(["mission", "run", "--scenario", "no-such-place"], "no-such-place")
+
+
+def test_malformed_toml_names_the_field(tmp_path: Path) -> None:
+    path = small_scenario(
+        tmp_path, **{"mass_kg": 'mass_kg = { value = "heavy", status = "sourced", ref = "x" }'}
+    )
+    _one_line_error(["scenario", "show", str(path)], "rover.mass_kg")
+
+
+def test_unreadable_bag(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("not a bag")
+    _one_line_error(["bags", "info", str(junk)], "junk.mcap")
+    _one_line_error(["bags", "info", str(tmp_path / "missing.bag")], "missing.bag")
+
+
+def _geotiff_scenario(tmp_path: Path, crs: str | None, fill: float) -> Path:
+    import rasterio
+    from rasterio.transform import from_origin
+
+    tif = tmp_path / f"dem_{crs is None}_{np.isnan(fill)}.tif"
+    # rasterio's from_origin still multiplies Affines with `*`; the warning is upstream's
+    with rasterio.open(
+        tif,
+        "w",
+        driver="GTiff",
+        width=20,
+        height=20,
+        count=1,
+        dtype="float32",
+        crs=crs,
+        transform=from_origin(-89.7, 75.37, 0.001, 0.001),
+        nodata=np.nan,
+    ) as f:
+        f.write(np.full((1, 20, 20), fill, dtype=np.float32))
+    return small_scenario(
+        tmp_path,
+        drop=SYNTHETIC_KEYS,
+        **{
+            "kind": 'kind = { value = "geotiff", status = "assumed", reason = "test" }\n'
+            f'path = {{ value = "{tif}", status = "assumed", reason = "test" }}',
+        },
+    )
+
+
+def test_dem_without_crs_or_all_nodata(tmp_path: Path) -> None:
+    no_crs = _geotiff_scenario(tmp_path, None, 100.0)
+    _one_line_error(
+        ["mission", "run", "--scenario", str(no_crs), "--out", str(tmp_path / "a")], "CRS"
+    )
+    empty = _geotiff_scenario(tmp_path, "EPSG:4326", np.nan)
+    _one_line_error(
+        ["mission", "run", "--scenario", str(empty), "--out", str(tmp_path / "b")], "nodata"
+    )
+
+
+def test_scenario_list_and_show_json() -> None:
+    listed = json.loads(runner.invoke(app, ["scenario", "list", "--json"]).output)
+    assert {"devon-2001", "jacksboro"} <= {row["name"] for row in listed}
+    shown = json.loads(runner.invoke(app, ["scenario", "show", "devon-2001", "--json"]).output)
+    mass = shown["parameters"]["rover.mass_kg"]
+    assert mass == {"value": 156.0, "status": "sourced", "note": "Table 1"}
+
+
+def test_bags_info_json_matches_rosbags(shared_data) -> None:  # type: ignore[no-untyped-def]
+    from rosbags.highlevel import AnyReader
+
+    for bag in [
+        shared_data("bags", "nav2_turtlebot.mcap"),
+        shared_data("bags", "tilt_laser.bag"),
+        shared_data("bags", "test_bag_sqlite3"),
+        shared_data("localization", "robot_localization", "test2.bag"),
+    ]:
+        out = json.loads(runner.invoke(app, ["bags", "info", str(bag), "--json"]).output)
+        with AnyReader([bag]) as reader:
+            expected: dict[str, int] = {}
+            for conn, _, _ in reader.messages():
+                expected[conn.topic] = expected.get(conn.topic, 0) + 1
+        assert {t["name"]: t["count"] for t in out["topics"]} == expected
+        assert out["duration_s"] > 0

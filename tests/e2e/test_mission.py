@@ -1,0 +1,95 @@
+"""A whole kinematic mission on a short circuit: bag, report and summary."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from scenario_helpers import small_scenario
+from sunsync.datasets.bags.info import bag_info
+from sunsync.datasets.bags.io import read_records
+
+from sunsync.mission import run_mission
+
+REQUIRED = {
+    "scenario",
+    "fidelity",
+    "seed",
+    "distance_m",
+    "duration_s",
+    "wall_s",
+    "battery_start_wh",
+    "battery_end_wh",
+    "battery_min_wh",
+    "reserve_wh",
+    "autonomy_fraction",
+    "collisions",
+    "replans",
+    "faults",
+    "ate_rmse_m",
+    "bag",
+    "report",
+}
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    folder = tmp_path_factory.mktemp("mission")
+    scenario = small_scenario(folder)
+    out = folder / "out"
+    result = run_mission(str(scenario), out, seed=3)
+    return out, result
+
+
+def test_summary_has_every_field_and_nulls_for_the_uncomputed(mission) -> None:  # type: ignore[no-untyped-def]
+    out, result = mission
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == result.summary
+    assert set(summary) >= REQUIRED
+    for field in ("autonomy_fraction", "collisions", "replans", "faults"):
+        assert summary[field] is None
+    assert summary["reached_final_goal"] is True
+    assert 1000.0 < summary["distance_m"] < 1600.0
+    assert summary["battery_min_wh"] <= summary["battery_end_wh"] <= summary["battery_start_wh"]
+    assert 0.0 < summary["ate_rmse_m"] < 0.1  # 3 cm dGPS, 1 Hz keyframes: a few cm
+    assert Path(summary["report"]).read_text().startswith("<!doctype html>")
+    for name in ("route", "battery", "pointing"):
+        assert (out / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bag_holds_the_contract_topics(mission) -> None:  # type: ignore[no-untyped-def]
+    _out, result = mission
+    info = bag_info(result.summary["bag"])
+    counts = {t.name: t.count for t in info.topics}
+    for topic in (
+        "/gnss/fix",
+        "/wheel_odom",
+        "/tilt",
+        "/joint_states",
+        "/power/bus_a",
+        "/power/bus_b",
+        "/power/telemetry",
+        "/ground_truth/odometry",
+        "/plan",
+        "/plan/waypoints",
+        "/localization/odometry",
+        "/tf",
+        "/clock",
+    ):
+        assert counts.get(topic, 0) > 0, topic
+    assert counts["/plan"] == 1
+    # the fused trajectory read back from the bag reproduces the summary's ATE
+    fused = [r for _, _, r in read_records(result.summary["bag"], ["/localization/odometry"])]
+    truth = [r for _, _, r in read_records(result.summary["bag"], ["/ground_truth/odometry"])]
+    from sunsync.localization.metrics import ate_rmse_m
+
+    ate = ate_rmse_m(
+        np.array([r.t_ns for r in fused]),
+        np.array([r.position_m for r in fused]),
+        np.array([r.t_ns for r in truth]),
+        np.array([r.position_m for r in truth]),
+    )
+    assert ate == pytest.approx(result.summary["ate_rmse_m"], abs=1e-3)

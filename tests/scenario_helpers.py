@@ -1,0 +1,46 @@
+"""Small scenarios for fast end-to-end tests, written from devon-2001's TOML."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+DEVON = Path(__file__).resolve().parents[1] / "datasets" / "scenario_files" / "devon-2001.toml"
+
+# a 4-leg, ~1.2 km clockwise circuit from the devon-2001 start
+SMALL_GOALS = "[[700.0, -1000.0], [560.0, -760.0], [820.0, -640.0], [919.0, -919.0]]"
+
+
+SYNTHETIC_KEYS = (
+    "size_m",
+    "relief_m",
+    "regional_slope_deg",
+    "n_gullies",
+    "gully_depth_m",
+    "gully_width_m",
+    "promontory_x_m",
+    "promontory_y_m",
+    "promontory_height_m",
+    "promontory_radius_m",
+    "boulder_density_per_km2",
+)
+
+
+def small_scenario(folder: Path, drop: tuple[str, ...] = (), **replace: str) -> Path:
+    """devon-2001 with a short circuit; `replace` maps a parameter line's start to a new
+    line, and the parameters named in `drop` are removed."""
+    text = DEVON.read_text()
+    text = re.sub(
+        r"goals_xy_m = \{.*?\] \}",
+        f'goals_xy_m = {{ status = "assumed", reason = "test circuit", value = {SMALL_GOALS} }}',
+        text,
+        flags=re.S,
+    )
+    text = text.replace('name = "devon-2001"', 'name = "small-test"')
+    for key in drop:
+        text = re.sub(rf"^{re.escape(key)} = .*\n", "", text, flags=re.M)
+    for start, line in replace.items():
+        text = re.sub(rf"^{re.escape(start)}.*$", line, text, flags=re.M)
+    path = folder / "small.toml"
+    path.write_text(text)
+    return path
