@@ -94,7 +94,7 @@ class Scenario:
 
 
 _SECTIONS = ("scenario", "site", "terrain", "mission", "rover", "predicted", "true", "sensors")
-_SYNTHETIC_KEYS = (
+SYNTHETIC_KEYS = (
     "relief_m",
     "regional_slope_deg",
     "n_gullies",
@@ -233,7 +233,7 @@ def _parse(doc: dict[str, Any], source: str) -> Scenario:
     kind = r.param("terrain", "kind", _terrain_kind)
     synthetic = None
     if kind == "synthetic":
-        synthetic = {k: r.param("terrain", k, float) for k in _SYNTHETIC_KEYS}
+        synthetic = {k: r.param("terrain", k, float) for k in SYNTHETIC_KEYS}
     path = r.param("terrain", "path", str) if kind == "geotiff" else None
     if path is not None and not Path(path).is_absolute():
         path = str(Path(source).parent / path)  # relative to the scenario file

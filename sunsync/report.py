@@ -38,7 +38,7 @@ def route_figure(
     ax.imshow(np.nan_to_num(shade), origin="lower", extent=(xmin, xmax, ymin, ymax), cmap="gray")
     xyz = np.concatenate(truth.xyz_m)
     ax.plot(plan.xy_m[:, 0], plan.xy_m[:, 1], color="tab:orange", lw=2.5, label="plan")
-    ax.plot(xyz[:, 0], xyz[:, 1], color="white", lw=1.0, label="driven (truth)")
+    ax.plot(xyz[:, 0], xyz[:, 1], color="black", lw=0.8, label="driven (truth)")
     ax.plot(
         fused.position_m[:, 0],
         fused.position_m[:, 1],

@@ -5,25 +5,16 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from sunsync.datasets import scenarios
+
 DEVON = Path(__file__).resolve().parents[1] / "datasets" / "scenario_files" / "devon-2001.toml"
 
 # a 4-leg, ~1.2 km clockwise circuit from the devon-2001 start
 SMALL_GOALS = "[[700.0, -1000.0], [560.0, -760.0], [820.0, -640.0], [919.0, -919.0]]"
 
 
-SYNTHETIC_KEYS = (
-    "size_m",
-    "relief_m",
-    "regional_slope_deg",
-    "n_gullies",
-    "gully_depth_m",
-    "gully_width_m",
-    "promontory_x_m",
-    "promontory_y_m",
-    "promontory_height_m",
-    "promontory_radius_m",
-    "boulder_density_per_km2",
-)
+# the synthetic-terrain parameters, which a scenario on a loaded DEM must not carry
+SYNTHETIC_KEYS = ("size_m", *scenarios.SYNTHETIC_KEYS)
 
 
 def small_scenario(folder: Path, drop: tuple[str, ...] = (), **replace: str) -> Path:

@@ -65,10 +65,9 @@ def test_unreadable_bag(tmp_path: Path) -> None:
 
 def _geotiff_scenario(tmp_path: Path, crs: str | None, fill: float) -> Path:
     import rasterio
-    from rasterio.transform import from_origin
+    from affine import Affine
 
     tif = tmp_path / f"dem_{crs is None}_{np.isnan(fill)}.tif"
-    # rasterio's from_origin still multiplies Affines with `*`; the warning is upstream's
     with rasterio.open(
         tif,
         "w",
@@ -78,7 +77,7 @@ def _geotiff_scenario(tmp_path: Path, crs: str | None, fill: float) -> Path:
         count=1,
         dtype="float32",
         crs=crs,
-        transform=from_origin(-89.7, 75.37, 0.001, 0.001),
+        transform=Affine(0.001, 0.0, -89.7, 0.0, -0.001, 75.37),
         nodata=np.nan,
     ) as f:
         f.write(np.full((1, 20, 20), fill, dtype=np.float32))
