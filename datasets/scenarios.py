@@ -333,7 +333,12 @@ def _parse(doc: dict[str, Any], source: str) -> Scenario:
 
 def _embedded() -> dict[str, Path]:
     folder = resources.files("sunsync.datasets.scenario_files")
-    return {Path(str(f)).stem: Path(str(f)) for f in folder.iterdir() if str(f).endswith(".toml")}
+    # resolve(): name the real file, not the editable install's link to it
+    return {
+        Path(str(f)).stem: Path(str(f)).resolve()
+        for f in folder.iterdir()
+        if str(f).endswith(".toml")
+    }
 
 
 def scenario_names() -> list[str]:
