@@ -1,0 +1,29 @@
+"""The lighting maps record: what the planner and the simulator read."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True, eq=False)
+class LightingMaps:
+    """Terrain lighting of a DEM (on its grid, row 0 south) at T times.
+
+    `shadowed[k, i, j]` is True where terrain hides the Sun from cell (i, j)'s
+    centre at time k (or the Sun is below the horizon). `sun_enu[k]` is the unit
+    vector to the Sun in `map` at the DEM centre; `normal_enu` holds each cell's
+    upward unit surface normal, so the incidence on the ground is their dot product.
+    """
+
+    t_ns: NDArray[np.int64]  # (T,)
+    sun_enu: NDArray[np.float64]  # (T, 3)
+    shadowed: NDArray[np.bool_]  # (T, rows, cols)
+    normal_enu: NDArray[np.float32]  # (rows, cols, 3)
+
+    def cos_incidence(self, k: int) -> NDArray[np.float32]:
+        """Cosine of the Sun's incidence on the local surface at time index k; 0 in shadow."""
+        cos = np.einsum("ijc,c->ij", self.normal_enu, self.sun_enu[k].astype(np.float32))
+        return np.where(self.shadowed[k], np.float32(0.0), np.clip(cos, 0.0, 1.0)).astype(np.float32)
