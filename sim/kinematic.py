@@ -35,7 +35,10 @@ FloatArray = NDArray[np.float64]
 DT_S = 0.1  # integration step
 AXLE_TIME_CONSTANT_S = 3.31  # Table 4: mean fitted time constant of the axle's response
 LOOKAHEAD_M = 4.0  # pure-pursuit lookahead (assumed: two axle lengths)
-ARRIVAL_M = 0.5  # the final goal counts as reached within this distance
+ARRIVAL_M = 0.5  # a wait point or the final goal counts as reached within this distance
+# Turning on the spot toward a charge heading: Hyperion cannot pivot, so this stands for the
+# short manoeuvre it would drive; at v / R_min = 0.25 / 2.5 m it takes about 30 s per 180 deg.
+TURN_RATE_RADPS = 0.1
 
 
 @dataclass
@@ -52,6 +55,9 @@ class _FollowState:
 def _follow(
     path_xy: FloatArray,
     path_speed: FloatArray,
+    path_t_s: FloatArray,
+    path_yaw: FloatArray,
+    t_s: float,
     x: float,
     y: float,
     yaw: float,
@@ -64,53 +70,78 @@ def _follow(
     lookahead: float,
     tau: float,
     arrival: float,
+    turn_rate: float,
     hold: bool,
 ) -> tuple[FloatArray, int, bool]:
-    """Integrate n_steps of pure pursuit (or stand still with `hold`). Returns rows
-    (x, y, yaw, axle, axle_desired, speed, yaw_rate, path_index) after each step, the
-    path index reached, and whether the end was."""
+    """Integrate n_steps of the schedule: pure pursuit along the route at each sample's
+    speed; at a sample whose speed is 0 (wait or charge) stand until the plan's time for
+    the next sample, turning in place toward that sample's heading at `turn_rate`. With
+    `hold` (power cut) stand still. Returns rows (x, y, yaw, axle, axle_desired, speed,
+    yaw_rate, path_index) after each step, the path index reached, and whether the end was."""
     out = np.empty((n_steps, 8))
     n = path_xy.shape[0]
     done = False
     for k in range(n_steps):
-        # progress: nearest path point in a window ahead
-        best = idx
-        best_d = 1e18
-        for j in range(idx, min(idx + 40, n)):
-            d = (path_xy[j, 0] - x) ** 2 + (path_xy[j, 1] - y) ** 2
-            if d < best_d:
-                best_d = d
-                best = j
-        idx = best
-        target = n - 1
-        for j in range(idx, n):
-            if (path_xy[j, 0] - x) ** 2 + (path_xy[j, 1] - y) ** 2 >= lookahead * lookahead:
-                target = j
-                break
-        dx_end = path_xy[n - 1, 0] - x
-        dy_end = path_xy[n - 1, 1] - y
-        if target == n - 1 and dx_end * dx_end + dy_end * dy_end < arrival * arrival:
-            done = True
-        # the last sample's speed is the stop; drive at the final leg's until arrival
-        v = 0.0 if (done or hold) else path_speed[min(idx, n - 2)]
-        tx = path_xy[target, 0] - x
-        ty = path_xy[target, 1] - y
-        alpha = np.arctan2(ty, tx) - yaw
-        dist = max(np.hypot(tx, ty), 1e-6)
-        kappa = 2.0 * np.sin(alpha) / max(dist, lookahead)
-        half = min(abs(kappa) * axle_sep / 2.0, 0.999)
-        desired = np.arctan(kappa * axle_sep / np.sqrt(1.0 - half * half))
-        desired = min(max(desired, -max_axle), max_axle)
-        axle += (desired - axle) * (1.0 - np.exp(-dt / tau))
-        shape = np.sqrt(np.cos(axle) ** 2 + np.sin(axle) ** 2 / 4.0)
-        yaw_rate = v * np.sin(axle) / (axle_sep * shape)
-        vx = v * np.cos(axle) / shape
-        vy = yaw_rate * axle_sep / 2.0
-        c = np.cos(yaw)
-        s = np.sin(yaw)
-        x += (vx * c - vy * s) * dt
-        y += (vx * s + vy * c) * dt
-        yaw += yaw_rate * dt
+        t_s += dt
+        v = 0.0
+        yaw_rate = 0.0
+        desired = axle
+        waiting = path_speed[idx] == 0.0 and idx < n - 1
+        if waiting and t_s >= path_t_s[idx + 1]:
+            idx += 1  # the wait is over
+            waiting = path_speed[idx] == 0.0 and idx < n - 1
+        if not done and not hold and waiting:
+            err = (path_yaw[idx] - yaw + np.pi) % (2.0 * np.pi) - np.pi
+            yaw_rate = max(-turn_rate, min(turn_rate, err / dt))
+            yaw += yaw_rate * dt
+        elif not done and not hold:
+            # progress: nearest path point ahead, never past the next wait sample
+            best = idx
+            best_d = 1e18
+            for j in range(idx, min(idx + 40, n)):
+                d = (path_xy[j, 0] - x) ** 2 + (path_xy[j, 1] - y) ** 2
+                if d < best_d:
+                    best_d = d
+                    best = j
+                if path_speed[j] == 0.0:
+                    break
+            idx = best
+            stop = n - 1  # the route's end, or the next wait, is where pursuit aims last
+            for j in range(idx, n):
+                if path_speed[j] == 0.0:
+                    stop = j
+                    break
+            target = stop
+            for j in range(idx, stop + 1):
+                if (path_xy[j, 0] - x) ** 2 + (path_xy[j, 1] - y) ** 2 >= lookahead * lookahead:
+                    target = j
+                    break
+            dxs = path_xy[stop, 0] - x
+            dys = path_xy[stop, 1] - y
+            if target == stop and dxs * dxs + dys * dys < arrival * arrival:
+                idx = stop  # arrived at a wait (or at the end)
+                if stop == n - 1:
+                    done = True
+            else:
+                v = path_speed[min(idx, n - 2)]
+                tx = path_xy[target, 0] - x
+                ty = path_xy[target, 1] - y
+                alpha = np.arctan2(ty, tx) - yaw
+                dist = max(np.hypot(tx, ty), 1e-6)
+                kappa = 2.0 * np.sin(alpha) / max(dist, lookahead)
+                half = min(abs(kappa) * axle_sep / 2.0, 0.999)
+                desired = np.arctan(kappa * axle_sep / np.sqrt(1.0 - half * half))
+                desired = min(max(desired, -max_axle), max_axle)
+                axle += (desired - axle) * (1.0 - np.exp(-dt / tau))
+                shape = np.sqrt(np.cos(axle) ** 2 + np.sin(axle) ** 2 / 4.0)
+                yaw_rate = v * np.sin(axle) / (axle_sep * shape)
+                vx = v * np.cos(axle) / shape
+                vy = yaw_rate * axle_sep / 2.0
+                c = np.cos(yaw)
+                s = np.sin(yaw)
+                x += (vx * c - vy * s) * dt
+                y += (vx * s + vy * c) * dt
+                yaw += yaw_rate * dt
         out[k, 0] = x
         out[k, 1] = y
         out[k, 2] = yaw
@@ -176,14 +207,21 @@ class KinematicWorld:
         dem: Dem,
         path_xy_m: FloatArray,
         path_speed_mps: FloatArray,
-        start_ns: int,
+        path_t_ns: NDArray[np.int64],
+        path_yaw_rad: FloatArray,
         sun: SunTable,
         rng: np.random.Generator,
     ) -> None:
+        """Follow a schedule: the route's samples with their times, speeds and headings
+        (speed 0 marks a wait or charge until the next sample's time). The mission starts
+        at the first sample's time."""
         self.scenario = scenario
         self.dem = dem
         self.path_xy_m = np.ascontiguousarray(path_xy_m, dtype=np.float64)
         self.path_speed_mps = np.ascontiguousarray(path_speed_mps, dtype=np.float64)
+        self.start_ns = int(path_t_ns[0])
+        self.path_t_s = np.ascontiguousarray((np.asarray(path_t_ns) - self.start_ns) / 1e9)
+        self.path_yaw_rad = np.ascontiguousarray(path_yaw_rad, dtype=np.float64)
         self.sun = sun
         self.slopes = TerrainSlopes.of(dem)
         self.frame = EnuFrame(
@@ -202,8 +240,8 @@ class KinematicWorld:
             0,
         )
         self.sensor_state = SensorState.start(self.state.x_m, self.state.y_m, self.state.yaw_rad)
-        self.t_ns = start_ns
-        self.last_power_ns = start_ns
+        self.t_ns = self.start_ns
+        self.last_power_ns = self.start_ns
         self.energy_wh = scenario.rover.battery.capacity_wh  # starts full
         self.browned_out = False  # battery emptied: the drive is off until it recovers to reserve
         self.truth = TruthLog()
@@ -219,9 +257,12 @@ class KinematicWorld:
         geom = sc.rover.geometry
         n = max(round(duration_s / DT_S), 1)
         s = self.state
-        rows, _idx, done = _follow(
+        rows, _, done = _follow(
             self.path_xy_m,
             self.path_speed_mps,
+            self.path_t_s,
+            self.path_yaw_rad,
+            (self.t_ns - self.start_ns) / 1e9,
             s.x_m,
             s.y_m,
             s.yaw_rad,
@@ -234,11 +275,13 @@ class KinematicWorld:
             LOOKAHEAD_M,
             AXLE_TIME_CONSTANT_S,
             ARRIVAL_M,
+            TURN_RATE_RADPS,
             self.browned_out,
         )
-        if done:  # keep the steps up to and including the first stopped one
-            stopped = np.flatnonzero(rows[:, 5] == 0.0)
-            rows = rows[: int(stopped[0]) + 1] if stopped.size else rows
+        if done:  # keep the steps up to and including arrival at the route's end
+            last = len(self.path_xy_m) - 1
+            arrived = np.flatnonzero((rows[:, 7] == last) & (rows[:, 5] == 0.0))
+            rows = rows[: int(arrived[0]) + 1] if arrived.size else rows
         t = self.t_ns + np.round(np.arange(1, len(rows) + 1) * DT_S * 1e9).astype(np.int64)
         motion = self._true_motion(t, rows)
         power = self._power(motion)

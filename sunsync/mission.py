@@ -100,7 +100,8 @@ def run_mission(
     plan = plan_baseline(scenario, dem, sun)
     lap("plan")
     world = KinematicWorld(
-        scenario, dem, plan.xy_m, plan.speed_mps, plan.start_ns, sun, np.random.default_rng(seed)
+        scenario, dem, plan.xy_m, plan.speed_mps, plan.t_ns, plan.yaw_rad, sun,
+        np.random.default_rng(seed),
     )
     gnss: list[GnssFix] = []
     odom: list[Odometry] = []

@@ -21,12 +21,14 @@ def setting():  # type: ignore[no-untyped-def]
     return sc, dem, sun, t0
 
 
-def _straight_path(length_m: float, speed: float) -> tuple[np.ndarray, np.ndarray]:
+def _straight_path(length_m: float, speed: float, t0_ns: int) -> tuple[np.ndarray, ...]:
+    """A schedule along y = 0.2 x at constant speed: xy, speed, times, heading."""
     s = np.arange(0.0, length_m + 1e-9, 1.0)
     xy = np.column_stack([s, 0.2 * s])  # heading atan(0.2), a gentle line through the origin
     speed_mps = np.full(len(s), speed)
     speed_mps[-1] = 0.0
-    return xy, speed_mps
+    t_ns = t0_ns + np.round(s * np.hypot(1, 0.2) / speed * 1e9).astype(np.int64)
+    return xy, speed_mps, t_ns, np.full(len(s), np.arctan(0.2))
 
 
 def _run(world: KinematicWorld, until_ns: int) -> list[tuple[str, object]]:
@@ -38,8 +40,8 @@ def _run(world: KinematicWorld, until_ns: int) -> list[tuple[str, object]]:
 
 def test_reaches_the_end_of_a_straight_route_at_nominal_speed(setting) -> None:  # type: ignore[no-untyped-def]
     sc, dem, sun, t0 = setting
-    xy, speed = _straight_path(300.0, 0.25)
-    world = KinematicWorld(sc, dem, xy, speed, t0, sun, np.random.default_rng(1))
+    xy, speed, t, yaw = _straight_path(300.0, 0.25, t0)
+    world = KinematicWorld(sc, dem, xy, speed, t, yaw, sun, np.random.default_rng(1))
     records = _run(world, t0 + 3 * 3_600_000_000_000)
     assert world.done
     assert np.hypot(world.state.x_m - xy[-1, 0], world.state.y_m - xy[-1, 1]) < 0.5  # ARRIVAL_M
@@ -54,8 +56,8 @@ def test_reaches_the_end_of_a_straight_route_at_nominal_speed(setting) -> None: 
 
 def test_energy_is_the_integral_of_power_and_stays_in_bounds(setting) -> None:  # type: ignore[no-untyped-def]
     sc, dem, sun, t0 = setting
-    xy, speed = _straight_path(200.0, 0.25)
-    world = KinematicWorld(sc, dem, xy, speed, t0, sun, np.random.default_rng(2))
+    xy, speed, t, yaw = _straight_path(200.0, 0.25, t0)
+    world = KinematicWorld(sc, dem, xy, speed, t, yaw, sun, np.random.default_rng(2))
     _run(world, t0 + 3 * 3_600_000_000_000)
     e = world.truth.array("energy_wh")
     assert np.all((e >= 0) & (e <= sc.rover.battery.capacity_wh))
@@ -72,8 +74,8 @@ def test_brown_out_halts_the_rover_until_reserve(setting) -> None:  # type: igno
         ),
         true=dataclasses.replace(sc.true, flux_scale=0.3),  # too little sun to drive on
     )
-    xy, speed = _straight_path(400.0, 0.25)
-    world = KinematicWorld(tiny, dem, xy, speed, t0, sun, np.random.default_rng(3))
+    xy, speed, t, yaw = _straight_path(400.0, 0.25, t0)
+    world = KinematicWorld(tiny, dem, xy, speed, t, yaw, sun, np.random.default_rng(3))
     _run(world, t0 + 20 * 3_600_000_000_000)
     e = world.truth.array("energy_wh")
     v = world.truth.array("speed_mps")
@@ -86,12 +88,36 @@ def test_brown_out_halts_the_rover_until_reserve(setting) -> None:  # type: igno
     assert np.all(world.truth.array("load_w")[first + 1 : first + 1 + stalled.size] == 0.0)
 
 
+def test_waits_until_the_schedule_and_turns_to_the_charge_heading(setting) -> None:  # type: ignore[no-untyped-def]
+    """A schedule that drives 50 m, charges 20 min facing north (yaw pi/2), then drives on."""
+    sc, dem, sun, t0 = setting
+    xy, speed, t, yaw = _straight_path(100.0, 0.25, t0)
+    mid = 50
+    wait_ns = 1200 * 1_000_000_000
+    xy = np.insert(xy, mid + 1, xy[mid], axis=0)  # the wait: a second sample at the same point
+    speed = np.insert(speed, mid, 0.0)
+    yaw = np.insert(yaw, mid, np.pi / 2)
+    t = np.insert(t, mid + 1, t[mid] + wait_ns)
+    t[mid + 2 :] += wait_ns
+    world = KinematicWorld(sc, dem, xy, speed, t, yaw, sun, np.random.default_rng(9))
+    _run(world, t0 + 3 * 3_600_000_000_000)
+    assert world.done
+    log_t = world.truth.array("t_ns")
+    v = world.truth.array("speed_mps")
+    heading = world.truth.array("yaw_rad")
+    parked = (log_t > t[mid] + 60e9) & (log_t < t[mid + 1] - 1e9)
+    assert parked.sum() > 1000 and np.all(v[parked] == 0.0)  # it waited the full 20 minutes
+    assert np.all(np.abs(heading[parked][-100:] - np.pi / 2) < 1e-6)  # facing the charge heading
+    # and it resumed on schedule: arrival within 5 % of the planned end
+    assert (world.t_ns - t0) / 1e9 == pytest.approx((t[-1] - t0) / 1e9, rel=0.05)
+
+
 def test_sensors_agree_with_truth_and_are_seeded(setting) -> None:  # type: ignore[no-untyped-def]
     sc, dem, sun, t0 = setting
-    xy, speed = _straight_path(150.0, 0.25)
+    xy, speed, t, yaw = _straight_path(150.0, 0.25, t0)
 
     def records(seed: int) -> list[tuple[str, object]]:
-        world = KinematicWorld(sc, dem, xy, speed, t0, sun, np.random.default_rng(seed))
+        world = KinematicWorld(sc, dem, xy, speed, t, yaw, sun, np.random.default_rng(seed))
         return _run(world, t0 + 3_600_000_000_000)
 
     a, b, c = records(4), records(4), records(5)
