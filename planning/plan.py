@@ -23,6 +23,16 @@ class Plan:
     load_w: FloatArray  # (N,) predicted load
     goal_sample: NDArray[np.int64]  # sample index at which each goal is reached
     reserve_wh: float
+    # per sample: "drive", "charge" or "wait"; None means drive where speed > 0, else wait
+    action: NDArray[np.str_] | None = None
+    # per sample: least battery with which the rest of the plan stays feasible (TEMPEST)
+    required_wh: FloatArray | None = None
+
+    @property
+    def actions(self) -> NDArray[np.str_]:
+        if self.action is not None:
+            return self.action
+        return np.where(self.speed_mps > 0, "drive", "wait")
 
     @property
     def start_ns(self) -> int:
@@ -53,7 +63,7 @@ class Plan:
                     y_m=float(self.xy_m[i, 1]),
                     speed_mps=float(self.speed_mps[i]),
                     energy_wh=float(self.energy_wh[i]),
-                    action="drive",
+                    action=str(self.actions[i]),
                 )
                 for i in idx
             ),

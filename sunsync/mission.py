@@ -8,11 +8,7 @@ that nothing computes yet (autonomy modes, collisions, replans, faults) are null
 
 from __future__ import annotations
 
-import datetime as dt
 import enum
-import json
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,6 +27,7 @@ from sunsync.datasets.sunlight import Ephemeris
 from sunsync.datasets.sunlight.table import SunTable
 from sunsync.localization.fusion import fuse_batch
 from sunsync.localization.metrics import ate_rmse_m
+from sunsync.outputs import iso_utc, write_json_atomic
 from sunsync.planning.baseline import plan_baseline
 from sunsync.planning.plan import Plan
 from sunsync.sim.kinematic import KinematicWorld, TruthLog
@@ -47,19 +44,6 @@ class Fidelity(enum.Enum):
 class MissionOutputs:
     summary: dict[str, Any]
     summary_path: Path
-
-
-def iso_utc(t_ns: int) -> str:
-    return dt.datetime.fromtimestamp(t_ns / 1e9, tz=dt.UTC).isoformat().replace("+00:00", "Z")
-
-
-def write_json_atomic(path: Path, payload: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        json.dump(payload, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, path)
 
 
 def run_mission(
@@ -100,7 +84,13 @@ def run_mission(
     plan = plan_baseline(scenario, dem, sun)
     lap("plan")
     world = KinematicWorld(
-        scenario, dem, plan.xy_m, plan.speed_mps, plan.t_ns, plan.yaw_rad, sun,
+        scenario,
+        dem,
+        plan.xy_m,
+        plan.speed_mps,
+        plan.t_ns,
+        plan.yaw_rad,
+        sun,
         np.random.default_rng(seed),
     )
     gnss: list[GnssFix] = []

@@ -6,8 +6,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -21,6 +19,7 @@ from sunsync.datasets.rover import sun_panel_azimuth_rad
 from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.terrain import Dem, hillshade
 from sunsync.localization.fusion import FusedTrajectory
+from sunsync.outputs import write_bytes_atomic
 from sunsync.planning.plan import Plan
 from sunsync.sim.kinematic import TruthLog
 
@@ -90,29 +89,28 @@ def battery_figure(scenario: Scenario, plan: Plan, truth: TruthLog) -> Figure:
     return fig
 
 
+POINTING_BINS_DEG = np.arange(-180, 181, 10)
+
+
+def pointing_histogram(ax: plt.Axes, angles_deg: np.ndarray, title: str, color: str) -> None:
+    """Fig. 26: share of driving time per 10-degree bin of the Sun-to-panel angle."""
+    weights = np.full(angles_deg.shape, 100.0 / max(angles_deg.size, 1))
+    ax.hist(angles_deg, bins=POINTING_BINS_DEG, weights=weights, color=color)
+    ax.set_title(title)
+    ax.set_xlabel("Sun to panel angle (deg; + Sun forward, - aft)")
+    ax.set_ylabel("% of traverse")
+
+
 def pointing_figure(plan: Plan, truth: TruthLog) -> Figure:
     """Fig. 26: Sun-to-panel pointing angle over driving time, planned and executed."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), dpi=110, sharey=True)
-    bins = np.arange(-180, 181, 10)
     driving = truth.array("speed_mps") > 0
     executed = np.degrees(
         sun_panel_azimuth_rad(np.concatenate(truth.sun_enu), truth.array("yaw_rad"))
     )
     planned = np.degrees(plan_pointing_rad(plan, truth))
-    for ax, data, title in (
-        (axes[0], planned, "planned"),
-        (axes[1], executed[driving], "executed"),
-    ):
-        weights = np.full(data.shape, 100.0 / max(data.size, 1))
-        ax.hist(
-            data,
-            bins=bins,
-            weights=weights,
-            color="tab:orange" if title == "planned" else "tab:blue",
-        )
-        ax.set_title(f"{title} (driving time)")
-        ax.set_xlabel("Sun to panel angle (deg; + Sun forward, - aft)")
-    axes[0].set_ylabel("% of traverse")
+    pointing_histogram(axes[0], planned, "planned (driving time)", "tab:orange")
+    pointing_histogram(axes[1], executed[driving], "executed (driving time)", "tab:blue")
     return fig
 
 
@@ -126,18 +124,11 @@ def plan_pointing_rad(plan: Plan, truth: TruthLog) -> np.ndarray:
     return sun_panel_azimuth_rad(sun[idx], plan.yaw_rad[moving])
 
 
-def _png(fig: Figure) -> bytes:
+def png_bytes(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
 
 
 def write_report(
@@ -162,8 +153,8 @@ def write_report(
     fig_dir.mkdir(parents=True, exist_ok=True)
     sections = []
     for name, (caption, fig) in figures.items():
-        png = _png(fig)
-        _write_atomic(fig_dir / f"{name}.png", png)
+        png = png_bytes(fig)
+        write_bytes_atomic(fig_dir / f"{name}.png", png)
         b64 = base64.b64encode(png).decode("ascii")
         sections.append(
             f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{b64}">'
@@ -204,5 +195,5 @@ img{{max-width:100%}}figure{{margin:2em 0}}</style></head>
 </body></html>
 """
     report = out_dir / "report.html"
-    _write_atomic(report, page.encode("utf-8"))
+    write_bytes_atomic(report, page.encode("utf-8"))
     return report
