@@ -12,11 +12,12 @@ import numpy as np
 from numpy.typing import NDArray
 from skimage.graph import MCP_Geometric
 from sunsync.datasets.errors import InfeasiblePlan
+from sunsync.datasets.lighting import LightingMaps
 from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.sunlight.table import SunTable
 from sunsync.datasets.terrain import Dem, horn_slope_rad
 from sunsync.datasets.terrain.attitude import TerrainSlopes
-from sunsync.planning.energy import EnergyModel
+from sunsync.planning.energy import EnergyModel, shadowed_along, with_shadows
 from sunsync.planning.plan import Plan
 
 FloatArray = NDArray[np.float64]
@@ -94,9 +95,12 @@ def plan_baseline(
     dem: Dem,
     sun: SunTable,
     candidate_step_s: float = 1800.0,
+    start_ns: int | None = None,
+    lighting: LightingMaps | None = None,
 ) -> Plan:
     """Route through the goals, then the start time in the window (every
-    `candidate_step_s`) whose predicted battery minimum is highest."""
+    `candidate_step_s`) whose predicted battery minimum is highest; or, with
+    `start_ns`, that start. With `lighting`, terrain shadows remove the direct beam."""
     m = scenario.mission
     speed = scenario.rover.nominal_speed_mps
     waypoints = np.array([m.start_xy_m, *m.goals_xy_m], dtype=np.float64)
@@ -123,11 +127,17 @@ def plan_baseline(
 
     model = EnergyModel.predicted(scenario)
     offsets_ns = np.round(np.arange(n) * SAMPLE_S * 1e9).astype(np.int64)
-    starts = m.start_window_open_ns + np.round(
-        np.arange(0.0, m.start_window_s, candidate_step_s) * 1e9
-    ).astype(np.int64)
+    if start_ns is None:
+        starts = m.start_window_open_ns + np.round(
+            np.arange(0.0, m.start_window_s, candidate_step_s) * 1e9
+        ).astype(np.int64)
+    else:
+        starts = np.array([start_ns], dtype=np.int64)
     times = starts[:, None] + offsets_ns[None, :]  # (candidates, samples)
-    power = model.power(sun.at(times), yaw, speeds, along, across)
+    light = sun.at(times)
+    if lighting is not None:
+        light = with_shadows(light, shadowed_along(lighting, dem, times, xy))
+    power = model.power(light, yaw, speeds, along, across)
     energies = np.stack([model.battery_wh(p, SAMPLE_S) for p in power.battery_w])
     # Highest minimum energy; among ties (say, every candidate runs flat) the highest mean;
     # then the earliest, as TEMPEST breaks ties (section 3.5). lexsort's last key is primary.

@@ -7,11 +7,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from sunsync.datasets.bodies import BODY_CONSTANTS
-from sunsync.datasets.rover import PowerBalance, RoverParams, integrate_battery_wh, power_balance
+from sunsync.datasets.lighting import LightingMaps
+from sunsync.datasets.rover import (
+    BatteryParams,
+    PowerBalance,
+    RoverParams,
+    integrate_battery_wh,
+    power_balance,
+)
 from sunsync.datasets.scenarios import Environment, Scenario
 from sunsync.datasets.sunlight.table import SunSample
+from sunsync.datasets.terrain import Dem
 
 FloatArray = NDArray[np.float64]
 
@@ -63,3 +72,63 @@ class EnergyModel:
         battery = self.rover.battery
         start = battery.capacity_wh if energy0_wh is None else energy0_wh
         return integrate_battery_wh(start, battery_w, dt_s, battery)
+
+
+def required_energy_wh(
+    battery_w: ArrayLike, dt_s: float, battery: BatteryParams, final_min_wh: float
+) -> FloatArray:
+    """Backward over a power series: the least battery energy before each step with which
+    every later step keeps the battery at or above reserve and the end at or above
+    `final_min_wh` (inf where no battery within capacity suffices). The inverse of
+    `datasets.rover.battery_step_wh`, exact because that step is monotone in the energy."""
+    p = np.ascontiguousarray(battery_w, dtype=np.float64)
+    return _required_backward(
+        p,
+        float(dt_s),
+        battery.capacity_wh,
+        battery.charge_efficiency,
+        battery.discharge_efficiency,
+        battery.reserve_wh,
+        float(final_min_wh),
+    )
+
+
+@njit(cache=True)
+def _required_backward(
+    p: FloatArray, dt: float, cap: float, eta_c: float, eta_d: float, reserve: float, final: float
+) -> FloatArray:
+    out = np.empty(p.shape[0] + 1)
+    r = max(final, reserve)
+    out[p.shape[0]] = r if r <= cap else np.inf
+    for k in range(p.shape[0] - 1, -1, -1):
+        de = p[k] * dt / 3600.0
+        step = de * eta_c if de > 0.0 else de / eta_d
+        r = max(reserve, r - step)
+        if r > cap:
+            r = np.inf
+        out[k] = r
+    return out
+
+
+def with_shadows(sun: SunSample, shadowed: ArrayLike) -> SunSample:
+    """The Sun sample with the direct beam removed where terrain shadows the rover
+    (diffuse light remains on Earth; the Moon's diffuse term is already zero)."""
+    dark = np.asarray(shadowed, dtype=bool)
+    return SunSample(
+        sun.sun_enu, np.where(dark, 0.0, sun.direct_normal_w_m2), sun.diffuse_horizontal_w_m2
+    )
+
+
+def shadowed_along(
+    lighting: LightingMaps, dem: Dem, t_ns: ArrayLike, xy_m: ArrayLike
+) -> NDArray[np.bool_]:
+    """Whether terrain shadows each position at each time: the nearest lighting map in
+    time, the cell under the point. `t_ns` is (..., N) over the N points of `xy_m`."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    xy = np.asarray(xy_m, dtype=np.float64)
+    hi = np.clip(np.searchsorted(lighting.t_ns, t), 1, len(lighting.t_ns) - 1)
+    k = np.where(np.abs(lighting.t_ns[hi - 1] - t) <= np.abs(lighting.t_ns[hi] - t), hi - 1, hi)
+    i, j = dem.cell_of(xy[:, 0], xy[:, 1])
+    i = np.clip(i, 0, dem.shape[0] - 1)
+    j = np.clip(j, 0, dem.shape[1] - 1)
+    return np.asarray(lighting.shadowed[k, i, j], dtype=bool)

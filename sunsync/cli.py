@@ -23,9 +23,11 @@ app = typer.Typer(
 mission_app = typer.Typer(help="Run missions.", no_args_is_help=True)
 scenario_app = typer.Typer(help="List and inspect scenarios.", no_args_is_help=True)
 bags_app = typer.Typer(help="Inspect ROS 1 and ROS 2 bags.", no_args_is_help=True)
+eval_app = typer.Typer(help="Evaluate results against references.", no_args_is_help=True)
 app.add_typer(mission_app, name="mission")
 app.add_typer(scenario_app, name="scenario")
 app.add_typer(bags_app, name="bags")
+app.add_typer(eval_app, name="eval")
 
 F = TypeVar("F", bound=Callable[..., Any])
 JsonFlag = Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")]
@@ -190,3 +192,39 @@ def bags_info(
         _print_json(info.as_dict())
     else:
         typer.echo(format_bag_info(info))
+
+
+@eval_app.command("traj")
+@one_line_errors
+def eval_traj(
+    gt: Annotated[str, typer.Argument(help="Reference: a TUM or KITTI file, or bag:PATH:/topic.")],
+    est: Annotated[str, typer.Argument(help="Estimate, in the same forms; aligned onto GT.")],
+    align: Annotated[str, typer.Option(help="Alignment: none, se3, sim3 or posyaw.")] = "none",
+    delta: Annotated[float, typer.Option(help="RPE delta, in --delta-unit.")] = 1.0,
+    delta_unit: Annotated[
+        str, typer.Option("--delta-unit", help="f (frames) or m (metres).")
+    ] = "f",
+    max_diff: Annotated[float, typer.Option("--max-diff", help="Max stamp difference, s.")] = 0.01,
+    plots: Annotated[Path | None, typer.Option(help="Write PNG plots into this folder.")] = None,
+    json_out: JsonFlag = False,
+) -> None:
+    """APE and RPE (translation in m, rotation in deg) of EST against GT, as evo computes them."""
+    from sunsync.eval_traj import eval_traj_command
+
+    typer.echo(eval_traj_command(gt, est, align, delta, delta_unit, max_diff, plots, json_out))
+
+
+@app.command("feasibility")
+@one_line_errors
+def feasibility(json_out: JsonFlag = False) -> None:
+    """Table 5 of the paper: distance, speed, power and array area for Sun-synchronous
+    circuits on Mercury, Earth, the Moon and Mars (equatorial, 80 deg, 5 km radius)."""
+    import dataclasses
+
+    from sunsync.planning.feasibility import feasibility_table, format_feasibility
+
+    rows = feasibility_table()
+    if json_out:
+        _print_json([dataclasses.asdict(r) for r in rows])
+    else:
+        typer.echo(format_feasibility(rows))

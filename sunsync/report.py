@@ -89,7 +89,7 @@ def battery_figure(scenario: Scenario, plan: Plan, truth: TruthLog) -> Figure:
     return fig
 
 
-POINTING_BINS_DEG = np.arange(-180, 181, 10)
+POINTING_BINS_DEG = [float(b) for b in range(-180, 181, 10)]
 
 
 def pointing_histogram(ax: plt.Axes, angles_deg: np.ndarray, title: str, color: str) -> None:

@@ -126,3 +126,13 @@ def test_bags_info_json_matches_rosbags(shared_data) -> None:  # type: ignore[no
                 expected[conn.topic] = expected.get(conn.topic, 0) + 1
         assert {t["name"]: t["count"] for t in out["topics"]} == expected
         assert out["duration_s"] > 0
+
+
+def test_feasibility_json_has_every_case_and_body() -> None:
+    rows = json.loads(runner.invoke(app, ["feasibility", "--json"]).output)
+    assert {(r["case"], r["body"]) for r in rows} == {
+        (c, b)
+        for c in ("equatorial", "polar80", "circuit5km")
+        for b in ("mercury", "earth", "moon", "mars")
+    }
+    assert set(rows[0]) == {"case", "body", "distance_km", "speed_kmh", "power_w", "area_m2"}

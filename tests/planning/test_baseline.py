@@ -78,3 +78,25 @@ def test_goal_on_impassable_terrain_is_refused(devon) -> None:  # type: ignore[n
     with pytest.raises(InfeasiblePlan, match="outside the DEM"):
         route_xy_m(dem, cost, np.array([sc.mission.start_xy_m, outside]))
     assert dataclasses.is_dataclass(sc)
+
+
+def test_required_energy_inverts_the_battery_step() -> None:
+    """Backward required energy against a forward check: starting at R keeps every step
+    above reserve and ends above the final minimum; starting a hair below R does not."""
+    from sunsync.datasets.rover import BatteryParams, integrate_battery_wh
+    from sunsync.planning.energy import required_energy_wh
+
+    battery = BatteryParams(
+        capacity_wh=350.0, charge_efficiency=0.9, discharge_efficiency=0.85, reserve_wh=70.0
+    )
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        power = rng.normal(-20.0, 150.0, 200)
+        req = required_energy_wh(power, 60.0, battery, final_min_wh=300.0)
+        if not np.isfinite(req[0]):
+            continue
+        e = integrate_battery_wh(req[0], power, 60.0, battery)
+        assert e.min() >= battery.reserve_wh - 1e-9 and e[-1] >= 300.0 - 1e-9
+        below = integrate_battery_wh(req[0] - 1e-3, power, 60.0, battery)
+        if req[0] > battery.reserve_wh + 1e-3:  # R is the least: a little less fails somewhere
+            assert below.min() < battery.reserve_wh or below[-1] < 300.0
