@@ -1,2 +1,2 @@
-"""Steering control, D* navigation, the mission executive and health monitor
-(not built yet)."""
+"""Navigation: D* Lite over the traversability grid (built); steering arcs, the
+navigation cycle, the mission executive and the health monitor come next."""
