@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+
+
+def _no_flags() -> NDArray[np.bool_]:
+    return np.zeros((0, 0), dtype=np.bool_)
 
 
 @dataclass(frozen=True, eq=False)
@@ -16,14 +20,29 @@ class LightingMaps:
     centre at time k (or the Sun is below the horizon). `sun_enu[k]` is the unit
     vector to the Sun in `map` at the DEM centre; `normal_enu` holds each cell's
     upward unit surface normal, so the incidence on the ground is their dot product.
+
+    `unreliable[i, j]` (rows, cols) flags cells whose lighting is not to be
+    trusted: nodata or next to it (no normal), or within the "margin" edge
+    model's margin (terrain off the map may shadow them). Left out, it is all
+    False. `shadowed` is a plain (T, rows, cols) bool array in memory (288 MB
+    for 1000 x 1000 x 288); the disk cache stores it bit-packed.
     """
 
     t_ns: NDArray[np.int64]  # (T,)
     sun_enu: NDArray[np.float64]  # (T, 3)
     shadowed: NDArray[np.bool_]  # (T, rows, cols)
     normal_enu: NDArray[np.float32]  # (rows, cols, 3)
+    unreliable: NDArray[np.bool_] = field(default_factory=_no_flags)  # (rows, cols)
+
+    def __post_init__(self) -> None:
+        if self.unreliable.size == 0:
+            object.__setattr__(
+                self, "unreliable", np.zeros(self.normal_enu.shape[:2], dtype=np.bool_)
+            )
 
     def cos_incidence(self, k: int) -> NDArray[np.float32]:
         """Cosine of the Sun's incidence on the local surface at time index k; 0 in shadow."""
         cos = np.einsum("ijc,c->ij", self.normal_enu, self.sun_enu[k].astype(np.float32))
-        return np.where(self.shadowed[k], np.float32(0.0), np.clip(cos, 0.0, 1.0)).astype(np.float32)
+        return np.where(self.shadowed[k], np.float32(0.0), np.clip(cos, 0.0, 1.0)).astype(
+            np.float32
+        )
