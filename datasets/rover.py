@@ -168,7 +168,9 @@ def panel_normal_body(elevation_rad: float) -> FloatArray:
 
 def rotation_map_base(yaw_rad: ArrayLike, pitch_rad: ArrayLike, roll_rad: ArrayLike) -> FloatArray:
     """R_map_base for ZYX (yaw, pitch, roll) angles; shape (..., 3, 3)."""
-    y, p, r = (np.asarray(a, dtype=np.float64) for a in (yaw_rad, pitch_rad, roll_rad))
+    y, p, r = np.broadcast_arrays(
+        *(np.asarray(a, dtype=np.float64) for a in (yaw_rad, pitch_rad, roll_rad))
+    )
     cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
     row0 = np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], axis=-1)
     row1 = np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], axis=-1)

@@ -75,6 +75,7 @@ class Mission:
     start_window_open_ns: int
     start_window_s: float
     max_slope_rad: float
+    final_battery_min_wh: float | None = None  # None: come home full (the capacity)
 
 
 @dataclass(frozen=True)
@@ -256,6 +257,11 @@ def _parse(doc: dict[str, Any], source: str) -> Scenario:
         start_window_open_ns=r.param("mission", "start_window_open_utc", _utc_ns),
         start_window_s=r.param("mission", "start_window_s", _positive),
         max_slope_rad=float(np.radians(r.param("mission", "max_slope_deg", _positive))),
+        final_battery_min_wh=(
+            r.param("mission", "final_battery_min_wh", _positive)
+            if r.has("mission", "final_battery_min_wh")
+            else None
+        ),
     )
 
     def rv(key: str, kind: Callable[[Any], Any] = _positive) -> Any:

@@ -17,7 +17,7 @@ from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.sunlight.table import SunTable
 from sunsync.datasets.terrain import Dem, horn_slope_rad
 from sunsync.datasets.terrain.attitude import TerrainSlopes
-from sunsync.planning.energy import EnergyModel, shadowed_along, with_shadows
+from sunsync.planning.energy import EnergyModel
 from sunsync.planning.plan import Plan
 
 FloatArray = NDArray[np.float64]
@@ -136,7 +136,7 @@ def plan_baseline(
     times = starts[:, None] + offsets_ns[None, :]  # (candidates, samples)
     light = sun.at(times)
     if lighting is not None:
-        light = with_shadows(light, shadowed_along(lighting, dem, times, xy))
+        light = light.shadowed(lighting.shadowed_at(dem, times, xy))
     power = model.power(light, yaw, speeds, along, across)
     energies = np.stack([model.battery_wh(p, SAMPLE_S) for p in power.battery_w])
     # Highest minimum energy; among ties (say, every candidate runs flat) the highest mean;

@@ -10,7 +10,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from sunsync.datasets.bodies import BODY_CONSTANTS
-from sunsync.datasets.lighting import LightingMaps
 from sunsync.datasets.rover import (
     BatteryParams,
     PowerBalance,
@@ -20,7 +19,6 @@ from sunsync.datasets.rover import (
 )
 from sunsync.datasets.scenarios import Environment, Scenario
 from sunsync.datasets.sunlight.table import SunSample
-from sunsync.datasets.terrain import Dem
 
 FloatArray = NDArray[np.float64]
 
@@ -108,27 +106,3 @@ def _required_backward(
             r = np.inf
         out[k] = r
     return out
-
-
-def with_shadows(sun: SunSample, shadowed: ArrayLike) -> SunSample:
-    """The Sun sample with the direct beam removed where terrain shadows the rover
-    (diffuse light remains on Earth; the Moon's diffuse term is already zero)."""
-    dark = np.asarray(shadowed, dtype=bool)
-    return SunSample(
-        sun.sun_enu, np.where(dark, 0.0, sun.direct_normal_w_m2), sun.diffuse_horizontal_w_m2
-    )
-
-
-def shadowed_along(
-    lighting: LightingMaps, dem: Dem, t_ns: ArrayLike, xy_m: ArrayLike
-) -> NDArray[np.bool_]:
-    """Whether terrain shadows each position at each time: the nearest lighting map in
-    time, the cell under the point. `t_ns` is (..., N) over the N points of `xy_m`."""
-    t = np.asarray(t_ns, dtype=np.int64)
-    xy = np.asarray(xy_m, dtype=np.float64)
-    hi = np.clip(np.searchsorted(lighting.t_ns, t), 1, len(lighting.t_ns) - 1)
-    k = np.where(np.abs(lighting.t_ns[hi - 1] - t) <= np.abs(lighting.t_ns[hi] - t), hi - 1, hi)
-    i, j = dem.cell_of(xy[:, 0], xy[:, 1])
-    i = np.clip(i, 0, dem.shape[0] - 1)
-    j = np.clip(j, 0, dem.shape[1] - 1)
-    return np.asarray(lighting.shadowed[k, i, j], dtype=bool)

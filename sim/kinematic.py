@@ -18,6 +18,7 @@ from numba import njit
 from numpy.typing import NDArray
 from sunsync.datasets.bodies import BODY_CONSTANTS
 from sunsync.datasets.geodesy import EnuFrame
+from sunsync.datasets.lighting import LightingMaps
 from sunsync.datasets.rover import (
     PowerBalance,
     integrate_battery_wh,
@@ -39,6 +40,37 @@ ARRIVAL_M = 0.5  # a wait point or the final goal counts as reached within this 
 # Turning on the spot toward a charge heading: Hyperion cannot pivot, so this stands for the
 # short manoeuvre it would drive; at v / R_min = 0.25 / 2.5 m it takes about 30 s per 180 deg.
 TURN_RATE_RADPS = 0.1
+PASS_M = 3.0  # a wait point passed within this distance counts as reached
+DENSIFY_M = 1.0  # route points are at most this far apart for the follower (< LOOKAHEAD_M)
+
+
+def densify_schedule(
+    xy_m: FloatArray,
+    speed_mps: FloatArray,
+    t_ns: NDArray[np.int64],
+    yaw_rad: FloatArray,
+    step_m: float,
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
+    """Insert points every `step_m` along each driven segment (times interpolated, the
+    segment's speed and heading kept), so that pure pursuit always has a point ahead
+    within its lookahead. Waits (zero-length segments) are kept as they are."""
+    d = np.hypot(*np.diff(xy_m, axis=0).T)
+    parts = np.maximum(np.ceil(d / step_m).astype(np.int64), 1)
+    seg = np.repeat(np.arange(len(d)), parts)
+    frac = (np.arange(parts.sum()) - np.repeat(np.cumsum(parts) - parts, parts)) / np.repeat(
+        parts, parts
+    )
+    xy = xy_m[seg] + frac[:, None] * (xy_m[seg + 1] - xy_m[seg])
+    t = t_ns[seg] + np.round(frac * (t_ns[seg + 1] - t_ns[seg])).astype(np.int64)
+    head = np.where(
+        speed_mps[seg] > 0, np.arctan2(*(xy_m[seg + 1] - xy_m[seg]).T[::-1]), yaw_rad[seg]
+    )
+    return (
+        np.vstack([xy, xy_m[-1:]]),
+        np.concatenate([speed_mps[seg], speed_mps[-1:]]),
+        np.concatenate([t, t_ns[-1:]]),
+        np.concatenate([head, yaw_rad[-1:]]),
+    )
 
 
 @dataclass
@@ -118,7 +150,11 @@ def _follow(
                     break
             dxs = path_xy[stop, 0] - x
             dys = path_xy[stop, 1] - y
-            if target == stop and dxs * dxs + dys * dys < arrival * arrival:
+            d2 = dxs * dxs + dys * dys
+            behind = dxs * np.cos(yaw) + dys * np.sin(yaw) < 0.0
+            # reached: close enough, or near and already passed (an articulated rover
+            # cannot always turn tightly enough to touch a point: it would orbit it)
+            if target == stop and (d2 < arrival * arrival or (behind and d2 < PASS_M * PASS_M)):
                 idx = stop  # arrived at a wait (or at the end)
                 if stop == n - 1:
                     done = True
@@ -211,18 +247,28 @@ class KinematicWorld:
         path_yaw_rad: FloatArray,
         sun: SunTable,
         rng: np.random.Generator,
+        lighting: LightingMaps | None = None,
     ) -> None:
         """Follow a schedule: the route's samples with their times, speeds and headings
         (speed 0 marks a wait or charge until the next sample's time). The mission starts
-        at the first sample's time."""
+        at the first sample's time. With `lighting`, terrain shadows (where and while the
+        maps cover) remove the direct beam from the true panel power."""
         self.scenario = scenario
         self.dem = dem
+        path_xy_m, path_speed_mps, path_t_ns, path_yaw_rad = densify_schedule(
+            np.asarray(path_xy_m, dtype=np.float64),
+            np.asarray(path_speed_mps, dtype=np.float64),
+            np.asarray(path_t_ns, dtype=np.int64),
+            np.asarray(path_yaw_rad, dtype=np.float64),
+            DENSIFY_M,
+        )
         self.path_xy_m = np.ascontiguousarray(path_xy_m, dtype=np.float64)
         self.path_speed_mps = np.ascontiguousarray(path_speed_mps, dtype=np.float64)
         self.start_ns = int(path_t_ns[0])
         self.path_t_s = np.ascontiguousarray((np.asarray(path_t_ns) - self.start_ns) / 1e9)
         self.path_yaw_rad = np.ascontiguousarray(path_yaw_rad, dtype=np.float64)
         self.sun = sun
+        self.lighting = lighting
         self.slopes = TerrainSlopes.of(dem)
         self.frame = EnuFrame(
             scenario.site.body,
@@ -354,6 +400,10 @@ class KinematicWorld:
         one_hz = one_hz[m.t_ns[one_hz] % 1_000_000_000 == 0]
         t = m.t_ns[one_hz]
         sun = self.sun.at(t)
+        if self.lighting is not None:
+            xy = np.column_stack([m.x_m[one_hz], m.y_m[one_hz]])
+            covered = (t >= self.lighting.t_ns[0]) & (t <= self.lighting.t_ns[-1])
+            sun = sun.shadowed(covered & self.lighting.shadowed_at(self.dem, t, xy))
         bal = power_balance(
             sc.rover,
             flux_scale=env.flux_scale,

@@ -63,6 +63,9 @@ def mission_run(
     fidelity: Annotated[
         str, typer.Option(help="World fidelity: 'kinematic' (the only one so far).")
     ] = "kinematic",
+    planner: Annotated[
+        str, typer.Option(help="'tempest', or 'baseline' (its comparator).")
+    ] = "tempest",
     seed: Annotated[
         int | None, typer.Option(help="Seed for sensor noise; default: the scenario's.")
     ] = None,
@@ -74,13 +77,15 @@ def mission_run(
     """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from sunsync.mission import Fidelity, run_mission
+    from sunsync.mission import Fidelity, Planner, run_mission
 
     try:
         fid = Fidelity(fidelity)
+        chosen = Planner(planner)
     except ValueError:
         raise SunsyncError(
-            f"unknown --fidelity '{fidelity}'; choose one of {[f.value for f in Fidelity]}"
+            f"unknown --fidelity '{fidelity}' or --planner '{planner}'; choose from "
+            f"{[f.value for f in Fidelity]} and {[p.value for p in Planner]}"
         ) from None
     with Progress(
         TextColumn("[bold]mission[/bold]"),
@@ -99,7 +104,7 @@ def mission_run(
                 hours=f"{done_s / 3600:.1f} / {total_s / 3600:.1f} h mission time",
             )
 
-        result = run_mission(scenario, out, fid, seed, on_progress)
+        result = run_mission(scenario, out, fid, seed, on_progress, chosen)
     s = result.summary
     if json_out:
         _print_json(s)
@@ -228,3 +233,71 @@ def feasibility(json_out: JsonFlag = False) -> None:
         _print_json([dataclasses.asdict(r) for r in rows])
     else:
         typer.echo(format_feasibility(rows))
+
+
+def _window(text: str) -> tuple[int, int]:
+    """ISO8601/ISO8601 to [open, close) in ns."""
+    import datetime as dt
+
+    try:
+        a, b = (
+            dt.datetime.fromisoformat(p.strip().replace("Z", "+00:00")) for p in text.split("/")
+        )
+    except ValueError:
+        raise SunsyncError(
+            f"--start-window '{text}' is not ISO8601/ISO8601, "
+            "e.g. 2001-07-19T00:00Z/2001-07-20T00:00Z"
+        ) from None
+    if a.tzinfo is None or b.tzinfo is None or b <= a:
+        raise SunsyncError(
+            f"--start-window '{text}': both ends need a UTC offset and must increase"
+        )
+    return int(a.timestamp() * 1e9), int(b.timestamp() * 1e9)
+
+
+@app.command("plan")
+@one_line_errors
+def plan(
+    scenario: Annotated[
+        str, typer.Option(help="Embedded scenario name or a scenario TOML path.")
+    ] = "devon-2001",
+    start_window: Annotated[
+        str | None,
+        typer.Option("--start-window", help="Override the window: ISO8601/ISO8601 (UTC)."),
+    ] = None,
+    out: Annotated[Path, typer.Option(help="Output directory for the plan files.")] = Path(
+        "runs/plan"
+    ),
+    cache: Annotated[
+        Path | None, typer.Option(help="Lighting cache folder (default ~/.cache/sunsync/lighting).")
+    ] = None,
+    json_out: JsonFlag = False,
+) -> None:
+    """Plan a Sun-synchronous mission with TEMPEST: plan.csv, plan.geojson, plan.png (Fig. 17),
+    pointing.png (Fig. 26a) and summary.json, with the baseline planner from the same start."""
+    from sunsync.plan_run import run_plan
+
+    window = _window(start_window) if start_window else None
+    s = run_plan(scenario, out, window, cache)
+    if json_out:
+        _print_json(s)
+        return
+    b = s["baseline"]
+    margin = (
+        "the baseline from the same start is infeasible (its battery runs flat)"
+        if b["required_initial_wh"] is None
+        else f"baseline needs {b['required_initial_wh']:.0f} Wh to start, TEMPEST "
+        f"{s['required_initial_wh']:.0f} Wh"
+    )
+    typer.echo(
+        f"{s['scenario']}: start {s['start_utc']}, {s['distance_m'] / 1000:.2f} km in "
+        f"{s['duration_s'] / 3600:.1f} h ({s['driving_s'] / 3600:.1f} h driving), "
+        f"planned in {s['planning_s']:.1f} s\n"
+        f"battery: start {s['battery_start_wh']:.0f} Wh, end {s['battery_end_wh']:.0f} Wh, "
+        f"min {s['battery_min_wh']:.0f} Wh (reserve {s['reserve_wh']:.0f} Wh); "
+        f"baseline min {b['battery_min_wh']:.0f} Wh\n"
+        f"Sun within 15 deg of the panel: "
+        f"{100 * (s['incidence_within_15deg_fraction'] or 0):.0f} % of driving (3-D), "
+        f"{100 * (s['azimuth_within_15deg_fraction'] or 0):.0f} % (azimuth)\n"
+        f"margin: {margin}\nfiles: {out}"
+    )

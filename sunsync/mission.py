@@ -20,16 +20,17 @@ import numpy as np
 from sunsync.datasets.bags import BagWriter, Storage
 from sunsync.datasets.bags.profiles import PROFILES
 from sunsync.datasets.errors import SunsyncError
-from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import GnssFix, Odometry
-from sunsync.datasets.scenarios import Scenario, load_scenario, load_terrain
+from sunsync.datasets.scenarios import Scenario, load_scenario
 from sunsync.datasets.sunlight import Ephemeris
 from sunsync.datasets.sunlight.table import SunTable
 from sunsync.localization.fusion import fuse_batch
 from sunsync.localization.metrics import ate_rmse_m
 from sunsync.outputs import iso_utc, write_json_atomic
+from sunsync.plan_run import planning_context, tempest_config
 from sunsync.planning.baseline import plan_baseline
 from sunsync.planning.plan import Plan
+from sunsync.planning.tempest import plan_tempest
 from sunsync.sim.kinematic import KinematicWorld, TruthLog
 
 CHUNK_S = 600.0  # mission time advanced per world step (and per progress update)
@@ -38,6 +39,11 @@ TIME_LIMIT_S = 172_800.0  # a mission not home this long after its planned start
 
 class Fidelity(enum.Enum):
     KINEMATIC = "kinematic"
+
+
+class Planner(enum.Enum):
+    TEMPEST = "tempest"
+    BASELINE = "baseline"  # TEMPEST's comparator: nominal speed, no waiting
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,8 @@ def run_mission(
     fidelity: Fidelity = Fidelity.KINEMATIC,
     seed: int | None = None,
     on_progress: Callable[[float, float], None] | None = None,
+    planner: Planner = Planner.TEMPEST,
+    cache_dir: Path | None = None,
 ) -> MissionOutputs:
     """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time."""
     wall0 = time.perf_counter()
@@ -70,19 +78,16 @@ def run_mission(
     if bag_path.exists():
         raise SunsyncError(f"{bag_path} exists; choose a new --out directory or remove it")
 
-    terrain = load_terrain(scenario)
-    dem = terrain.dem
-    lap("terrain")
-    m = scenario.mission
-    sun = SunTable.build(
-        Ephemeris(),
-        scenario.site,
-        m.start_window_open_ns,
-        m.start_window_open_ns + int((m.start_window_s + TIME_LIMIT_S) * 1e9),
-    )
-    lap("sun_table")
-    plan = plan_baseline(scenario, dem, sun)
+    ctx = planning_context(scenario, cache_dir)
+    dem = ctx.dem
+    lap("terrain_sun_lighting")
+    if planner is Planner.TEMPEST:
+        plan = plan_tempest(scenario, dem, ctx.sun, ctx.lighting, tempest_config(scenario)).plan
+    else:
+        plan = plan_baseline(scenario, dem, ctx.sun, lighting=ctx.lighting)
     lap("plan")
+    until_ns = plan.start_ns + int(TIME_LIMIT_S * 1e9)
+    world_sun = SunTable.build(Ephemeris(), scenario.site, plan.start_ns, until_ns)
     world = KinematicWorld(
         scenario,
         dem,
@@ -90,8 +95,9 @@ def run_mission(
         plan.speed_mps,
         plan.t_ns,
         plan.yaw_rad,
-        sun,
+        world_sun,
         np.random.default_rng(seed),
+        ctx.lighting,
     )
     gnss: list[GnssFix] = []
     odom: list[Odometry] = []
@@ -101,7 +107,6 @@ def run_mission(
         bag.write("/plan", plan.path_record())
         bag.write("/plan/waypoints", plan.waypoints_record())
         lap("world")
-        until_ns = plan.start_ns + int(TIME_LIMIT_S * 1e9)
         for chunk in world.run(until_ns, CHUNK_S):
             lap("world")
             bag.driving = chunk.driving
@@ -117,13 +122,7 @@ def run_mission(
                 done_s = (chunk.t_end_ns - plan.start_ns) / 1e9
                 on_progress(min(done_s, expected_s), expected_s)
             lap("bag_write")
-        frame = EnuFrame(
-            scenario.site.body,
-            scenario.site.latitude_deg,
-            scenario.site.longitude_deg,
-            scenario.site.elevation_m,
-        )
-        fused = fuse_batch(gnss, odom, frame)
+        fused = fuse_batch(gnss, odom, ctx.frame)
         lap("fusion")
         bag.driving = True  # keyframes are already sparse while parked (one per heartbeat)
         for record in fused.records():
@@ -136,7 +135,7 @@ def run_mission(
 
     from sunsync.report import write_report  # deferred: matplotlib is slow to import
 
-    report_path = write_report(out_dir, scenario, dem, plan, world.truth, fused, ate)
+    report_path = write_report(out_dir, scenario, dem, plan, world.truth, fused, ate, ctx.lighting)
     lap("report")
     summary = _summary(scenario, fidelity, seed, plan, world.truth, ate, bag_path, report_path)
     summary["reached_final_goal"] = world.done

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from sunsync.datasets.lighting import LightingMaps
 from sunsync.datasets.rover import sun_panel_azimuth_rad
 from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.terrain import Dem, hillshade
@@ -139,9 +140,19 @@ def write_report(
     truth: TruthLog,
     fused: FusedTrajectory,
     ate_m: float,
+    lighting: LightingMaps | None = None,
 ) -> Path:
     """Write figures/*.png and report.html (figures embedded) into out_dir."""
-    figures = {
+    figures: dict[str, tuple[str, Figure]] = {}
+    if lighting is not None:
+        from sunsync.plan_report import snapshots_figure
+
+        figures["plan"] = (
+            "The plan over the lighting maps (Fig. 17): route so far, remaining goals, "
+            "Sun direction and panel normal",
+            snapshots_figure(scenario, dem, plan, lighting),
+        )
+    figures |= {
         "route": (
             "Route over hillshade: plan, driven path and fused estimate",
             route_figure(scenario, dem, plan, truth, fused),

@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
+from sunsync.datasets.terrain import Dem
 
 
 def _no_flags() -> NDArray[np.bool_]:
@@ -46,3 +47,15 @@ class LightingMaps:
         return np.where(self.shadowed[k], np.float32(0.0), np.clip(cos, 0.0, 1.0)).astype(
             np.float32
         )
+
+    def shadowed_at(self, dem: Dem, t_ns: ArrayLike, xy_m: ArrayLike) -> NDArray[np.bool_]:
+        """Whether terrain shadows each position at each time: the map nearest in time, the
+        cell under the point. `t_ns` is (..., N) over the N points of `xy_m` (N, 2)."""
+        t = np.asarray(t_ns, dtype=np.int64)
+        xy = np.asarray(xy_m, dtype=np.float64)
+        hi = np.clip(np.searchsorted(self.t_ns, t), 1, len(self.t_ns) - 1)
+        k = np.where(np.abs(self.t_ns[hi - 1] - t) <= np.abs(self.t_ns[hi] - t), hi - 1, hi)
+        i, j = dem.cell_of(xy[..., 0], xy[..., 1])
+        i = np.clip(i, 0, dem.shape[0] - 1)
+        j = np.clip(j, 0, dem.shape[1] - 1)
+        return np.asarray(self.shadowed[k, i, j], dtype=bool)

@@ -20,6 +20,14 @@ class SunSample:
     direct_normal_w_m2: FloatArray  # unscaled model
     diffuse_horizontal_w_m2: FloatArray
 
+    def shadowed(self, where: ArrayLike) -> SunSample:
+        """The sample with the direct beam removed where terrain shadows the rover
+        (diffuse light remains on Earth; the Moon's diffuse term is already zero)."""
+        dark = np.asarray(where, dtype=bool)
+        return SunSample(
+            self.sun_enu, np.where(dark, 0.0, self.direct_normal_w_m2), self.diffuse_horizontal_w_m2
+        )
+
 
 @dataclass(frozen=True)
 class SunTable:

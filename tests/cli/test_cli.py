@@ -136,3 +136,7 @@ def test_feasibility_json_has_every_case_and_body() -> None:
         for b in ("mercury", "earth", "moon", "mars")
     }
     assert set(rows[0]) == {"case", "body", "distance_km", "speed_kmh", "power_w", "area_m2"}
+
+
+def test_bad_start_window_is_one_line() -> None:
+    _one_line_error(["plan", "--start-window", "yesterday/today"], "--start-window")

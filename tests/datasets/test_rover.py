@@ -130,3 +130,14 @@ def test_battery_integration_matches_a_plain_loop() -> None:
     assert battery_step_wh(100.0, 100.0, 3600.0, params) == pytest.approx(190.0)
     assert battery_step_wh(200.0, -85.0, 3600.0, params) == pytest.approx(100.0)
     assert dataclasses.is_dataclass(params)
+
+
+def test_rotation_broadcasts_scalar_angles_against_arrays() -> None:
+    from sunsync.datasets.rover import rotation_map_base
+
+    yaw = np.array([0.0, np.pi / 2])
+    r = rotation_map_base(yaw, 0.0, 0.0)
+    assert r.shape == (2, 3, 3)
+    np.testing.assert_allclose(
+        r[1] @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-12
+    )  # yaw 90: x -> north
