@@ -143,17 +143,22 @@ def wheel_speeds_radps(
 def body_twist(
     wheel_speeds: ArrayLike, actual_axle_angle_rad: ArrayLike, geometry: RoverGeometry
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Odometry: wheel speeds (rad/s, FL FR RL RR) and the measured axle angle to the
-    base_link twist (vx, vy, yaw rate). The rigid rear axle gives the speed of its centre;
-    the axle angle gives the arc. base_link sits L/2 ahead of the rear axle, so it slides
-    sideways at yaw_rate * L/2 on an arc (the instantaneous centre is on the rear axle line).
+    """Odometry: wheel speeds (rad/s, FL FR RL RR) to the base_link twist (vx, vy, yaw
+    rate). The rigid rear axle gives the speed of its centre and, through its wheel
+    difference, the yaw rate; base_link sits L/2 ahead of it, so it slides sideways at
+    yaw_rate * L/2 (the instantaneous centre is on the rear axle line). On an arc this is
+    Fig. 7 inverted: the rear speeds were set from the actual axle angle, which the tests
+    check. `actual_axle_angle_rad` is not needed for the rear-axle solution; it is kept for
+    the front-axle cross-check the steering controller will add.
     """
     w = np.asarray(wheel_speeds, dtype=np.float64)
-    ta = np.asarray(actual_axle_angle_rad, dtype=np.float64)
     L = geometry.axle_separation_m
-    rear_centre_mps = geometry.wheel_radius_m * (w[..., 2] + w[..., 3]) / 2.0
-    speed_mps = rear_centre_mps * _arc_shape(ta) / np.cos(ta)  # robot-point speed, v_d
-    yaw_rate = speed_mps * robot_curvature_1pm(ta, L)
+    r = geometry.wheel_radius_m
+    rear_centre_mps = r * (w[..., 2] + w[..., 3]) / 2.0
+    # The rear axle is rigid and its wheels do not slip sideways, so its wheel
+    # difference is the yaw rate for any motion, arcs and turns on the spot alike; on
+    # an arc it equals speed x robot_curvature_1pm(actual axle angle) (Fig. 7).
+    yaw_rate = r * (w[..., 3] - w[..., 2]) / geometry.track_width_m
     return rear_centre_mps, yaw_rate * L / 2.0, yaw_rate
 
 

@@ -375,6 +375,9 @@ class KinematicWorld:
         z = self.dem.elevation_at(x, y)
         geom = self.scenario.rover.geometry
         wheels = wheel_speeds_radps(rows[:, 5], rows[:, 3], rows[:, 3], geom)
+        # turning on the spot (charge headings): the wheels counter-rotate
+        spin = np.where(rows[:, 5] == 0.0, rows[:, 6], 0.0) * geom.track_width_m / 2
+        wheels = wheels + (spin / geom.wheel_radius_m)[:, None] * np.array([-1.0, 1.0, -1.0, 1.0])
         return TrueMotion(
             t_ns=t,
             dt_s=DT_S,
