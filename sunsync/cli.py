@@ -271,14 +271,33 @@ def plan(
     cache: Annotated[
         Path | None, typer.Option(help="Lighting cache folder (default ~/.cache/sunsync/lighting).")
     ] = None,
+    dem: Annotated[
+        Path | None,
+        typer.Option(help="Plan on this GeoTIFF instead (with --start-enu-m, --goals)."),
+    ] = None,
+    start_enu_m: Annotated[
+        str | None, typer.Option("--start-enu-m", help="With --dem: start as X,Y in map metres.")
+    ] = None,
+    goals: Annotated[
+        Path | None, typer.Option(help="With --dem: a file of 'x_m,y_m' lines, in order.")
+    ] = None,
     json_out: JsonFlag = False,
 ) -> None:
     """Plan a Sun-synchronous mission with TEMPEST: plan.csv, plan.geojson, plan.png (Fig. 17),
     pointing.png (Fig. 26a) and summary.json, with the baseline planner from the same start."""
-    from sunsync.plan_run import run_plan
+    from sunsync.plan_run import run_plan, scenario_from_dem
 
     window = _window(start_window) if start_window else None
-    s = run_plan(scenario, out, window, cache)
+    if dem is not None:
+        if start_enu_m is None or goals is None:
+            raise SunsyncError("--dem needs --start-enu-m X,Y and --goals FILE")
+        try:
+            sx, sy = (float(v) for v in start_enu_m.split(","))
+        except ValueError:
+            raise SunsyncError(f"--start-enu-m '{start_enu_m}' is not X,Y in metres") from None
+        s = run_plan(scenario_from_dem(dem, (sx, sy), goals), out, window, cache)
+    else:
+        s = run_plan(scenario, out, window, cache)
     if json_out:
         _print_json(s)
         return

@@ -137,7 +137,7 @@ def _dt_s(plan: Plan) -> float:
 
 
 def run_plan(
-    scenario_name: str,
+    scenario_name: str | Scenario,
     out_dir: Path,
     window: tuple[int, int] | None = None,
     cache_dir: Path | None = None,
@@ -148,7 +148,9 @@ def run_plan(
     from sunsync.plan_report import pointing_plan_figure, snapshots_figure
     from sunsync.report import png_bytes
 
-    scenario = load_scenario(scenario_name)
+    scenario = (
+        scenario_name if isinstance(scenario_name, Scenario) else load_scenario(scenario_name)
+    )
     if window is not None:
         mission = replace(
             scenario.mission,
@@ -186,3 +188,73 @@ def run_plan(
     }
     write_json_atomic(out_dir / "summary.json", summary)
     return summary
+
+
+def read_goals_xy_m(path: Path) -> tuple[tuple[float, float], ...]:
+    """Goals as `x_m,y_m` lines (map ENU metres; '#' comments; a header line is allowed)."""
+    from sunsync.datasets.errors import ScenarioError
+
+    goals = []
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the goals file: {exc.strerror}") from None
+    for n, line in enumerate(lines, 1):
+        text = line.split("#")[0].strip()
+        if not text or (n == 1 and any(c.isalpha() for c in text)):
+            continue
+        try:
+            x, y = (float(v) for v in text.replace(",", " ").split())
+        except ValueError:
+            raise ScenarioError(
+                f"{path}: line {n}: '{line}' is not 'x_m,y_m' (map ENU metres)"
+            ) from None
+        goals.append((x, y))
+    if not goals:
+        raise ScenarioError(f"{path}: no goals; write one 'x_m,y_m' per line")
+    return tuple(goals)
+
+
+def scenario_from_dem(
+    dem_path: Path, start_xy_m: tuple[float, float], goals_path: Path, base: str = "devon-2001"
+) -> Scenario:
+    """A scenario on your own GeoTIFF: the map origin at the DEM footprint's centre, your
+    start and goals, and `base`'s rover, date, window and environments."""
+    import rasterio
+    from pyproj import Transformer
+
+    from sunsync.datasets.errors import DemError
+    from sunsync.datasets.scenarios import Provenance, Site, TerrainSource
+
+    sc = load_scenario(base)
+    try:
+        with rasterio.open(dem_path) as src:
+            if src.crs is None:
+                raise DemError(f"{dem_path}: GeoTIFF has no CRS; assign one (gdal_edit.py -a_srs)")
+            b = src.bounds
+            lon, lat = Transformer.from_crs(src.crs, "EPSG:4326", always_xy=True).transform(
+                (b.left + b.right) / 2, (b.bottom + b.top) / 2
+            )
+    except rasterio.errors.RasterioIOError as exc:
+        raise DemError(f"{dem_path}: cannot read as a GeoTIFF: {exc}") from None
+    site = Site(sc.site.body, float(lat), float(lon), sc.site.elevation_m)
+    goals = read_goals_xy_m(goals_path)
+    terrain = TerrainSource(kind="geotiff", cell_size_m=sc.terrain.cell_size_m, path=str(dem_path))
+    note = Provenance("assumed", "given on the command line")
+    provenance = dict(sc.provenance) | {
+        "site.latitude_deg": note,
+        "site.longitude_deg": note,
+        "terrain.kind": note,
+        "mission.start_xy_m": note,
+        "mission.goals_xy_m": note,
+    }
+    return replace(
+        sc,
+        name=dem_path.stem,
+        description=f"{dem_path.name} with {len(goals)} goals",
+        source=str(dem_path),
+        site=site,
+        terrain=terrain,
+        provenance=provenance,
+        mission=replace(sc.mission, start_xy_m=start_xy_m, goals_xy_m=goals),
+    )

@@ -140,3 +140,47 @@ def test_feasibility_json_has_every_case_and_body() -> None:
 
 def test_bad_start_window_is_one_line() -> None:
     _one_line_error(["plan", "--start-window", "yesterday/today"], "--start-window")
+
+
+def test_plan_on_a_user_dem_writes_every_file(tmp_path: Path) -> None:
+    """`sunsync plan --dem --start-enu-m --goals`: TEMPEST on a GeoTIFF, with the files,
+    figures and summary a user reads, and the margin over the baseline."""
+    from sunsync.datasets.scenarios import load_scenario, load_terrain
+    from sunsync.datasets.terrain import write_geotiff
+
+    write_geotiff(load_terrain(load_scenario("devon-2001")).dem, tmp_path / "dem.tif")
+    (tmp_path / "goals.csv").write_text("x_m,y_m\n700,-1000\n560,-760\n919,-919\n")
+    out = tmp_path / "plan"
+    args = [
+        "plan",
+        "--dem",
+        str(tmp_path / "dem.tif"),
+        "--start-enu-m",
+        "919,-919",
+        "--goals",
+        str(tmp_path / "goals.csv"),
+        "--out",
+        str(out),
+        "--cache",
+        str(tmp_path / "cache"),
+        "--json",
+    ]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    s = json.loads(result.output)
+    for name in ("plan.csv", "plan.geojson", "plan.png", "pointing.png", "summary.json"):
+        assert (out / name).stat().st_size > 0
+    assert s["battery_end_wh"] >= s["battery_start_wh"] - 1e-6  # home full (section 3)
+    assert s["battery_min_wh"] >= s["reserve_wh"]
+    baseline = s["baseline"]
+    assert (
+        baseline["required_initial_wh"] is None
+        or s["required_initial_wh"] < baseline["required_initial_wh"]
+    )
+    assert s["battery_min_wh"] >= baseline["battery_min_wh"]
+    geo = json.loads((out / "plan.geojson").read_text())
+    lon, lat = geo["features"][0]["geometry"]["coordinates"][0]
+    assert abs(lat - 75.36) < 0.05 and abs(lon + 89.68) < 0.2  # the DEM's footprint
+    header = (out / "plan.csv").read_text().splitlines()[0]
+    assert "required_wh" in header and "sun_panel_azimuth_deg" in header
+    _one_line_error(["plan", "--dem", str(tmp_path / "dem.tif")], "--start-enu-m")
