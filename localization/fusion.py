@@ -174,13 +174,13 @@ def fuse_batch(
     g_var = np.array([np.diag(np.reshape(g.position_covariance_m2, (3, 3))) for g in gnss])
     g_sigma = np.sqrt(np.maximum(g_var, cfg.gnss_floor_m**2))
 
-    # Initial values: odometry rotated onto the GNSS track (one yaw offset and a shift).
+    # Initial values: positions from GNSS interpolated at the keyframes (odometry drifts
+    # over hours); headings from odometry turned by the one rotation that best maps its
+    # track onto the GNSS track.
     g_at_k = np.column_stack([np.interp(kt, g_t, g_enu[:, c]) for c in range(3)])
     offset = _yaw_offset(kxy, g_at_k[:, :2])
-    c, s = np.cos(offset), np.sin(offset)
-    rot_xy = kxy @ np.array([[c, s], [-s, c]])
-    shift = np.mean(g_at_k[:, :2] - rot_xy, axis=0)
-    init_xy = rot_xy + shift
+    init_xy = g_at_k[:, :2]
+    init_yaw = _initial_yaw(kyaw + offset, g_at_k[:, :2])
 
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
@@ -188,7 +188,7 @@ def fuse_batch(
         values.insert(
             k,
             gtsam.Pose3(
-                gtsam.Rot3.Ypr(kyaw[k] + offset, 0.0, 0.0),
+                gtsam.Rot3.Ypr(init_yaw[k], 0.0, 0.0),
                 gtsam.Point3(init_xy[k, 0], init_xy[k, 1], g_at_k[k, 2]),
             ),
         )
@@ -253,6 +253,19 @@ def fuse_batch(
         sigma[k] = np.sqrt(np.diag(rot[k] @ cov_body @ rot[k].T))
     quat = Rotation.from_matrix(rot).as_quat(scalar_first=True)
     return FusedTrajectory(kt, pos, quat, sigma)
+
+
+def _initial_yaw(odom_yaw: FloatArray, gnss_xy: FloatArray, min_step_m: float = 0.5) -> FloatArray:
+    """Odometry heading with its drift taken out: where the GNSS track moves at least
+    `min_step_m` between neighbouring keyframes its course fixes the heading, and the
+    correction is interpolated through stops and turns on the spot."""
+    d = gnss_xy[2:] - gnss_xy[:-2]
+    moving = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) >= 2 * min_step_m) + 1
+    if moving.size < 2:
+        return odom_yaw
+    course = np.arctan2(d[moving - 1, 1], d[moving - 1, 0])
+    corr = np.unwrap(np.angle(np.exp(1j * (course - odom_yaw[moving]))))
+    return np.asarray(odom_yaw + np.interp(np.arange(len(odom_yaw)), moving, corr))
 
 
 def _yaw_offset(odom_xy: FloatArray, gnss_xy: FloatArray) -> float:
