@@ -76,6 +76,10 @@ class Mission:
     start_window_s: float
     max_slope_rad: float
     final_battery_min_wh: float | None = None  # None: come home full (the capacity)
+    # operator constraints on TEMPEST (section 2.10.1)
+    min_sun_elevation_deg: float | None = None  # drive only with the Sun at least this high
+    avoid_shadow: bool = False  # never enter a shadowed cell
+    exclusion_polygons_xy_m: tuple[tuple[tuple[float, float], ...], ...] = ()  # map polygons
 
 
 @dataclass(frozen=True)
@@ -195,6 +199,21 @@ def _xy_list(x: Any) -> tuple[tuple[float, float], ...]:
     return tuple(_xy(p) for p in x)
 
 
+def _bool(x: Any) -> bool:
+    if not isinstance(x, bool):
+        raise ValueError("must be true or false")
+    return x
+
+
+def _polygons(x: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
+    if not isinstance(x, list):
+        raise ValueError("must be a list of polygons, each a list of [x_m, y_m] (3 or more)")
+    polys = tuple(_xy_list(p) for p in x)
+    if any(len(p) < 3 for p in polys):
+        raise ValueError("each polygon needs at least 3 vertices")
+    return polys
+
+
 def _utc_ns(x: Any) -> int:
     t = dt.datetime.fromisoformat(str(x).replace("Z", "+00:00"))
     if t.tzinfo is None:
@@ -261,6 +280,19 @@ def _parse(doc: dict[str, Any], source: str) -> Scenario:
             r.param("mission", "final_battery_min_wh", _positive)
             if r.has("mission", "final_battery_min_wh")
             else None
+        ),
+        min_sun_elevation_deg=(
+            r.param("mission", "min_sun_elevation_deg", float)
+            if r.has("mission", "min_sun_elevation_deg")
+            else None
+        ),
+        avoid_shadow=(
+            r.param("mission", "avoid_shadow", _bool) if r.has("mission", "avoid_shadow") else False
+        ),
+        exclusion_polygons_xy_m=(
+            r.param("mission", "exclusion_polygons_xy_m", _polygons)
+            if r.has("mission", "exclusion_polygons_xy_m")
+            else ()
         ),
     )
 

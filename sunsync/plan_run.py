@@ -31,8 +31,14 @@ WITHIN_DEG = 15.0  # section 2.7: within 15 deg of the Sun the panel gets 90 % o
 
 
 def tempest_config(scenario: Scenario) -> TempestConfig:
-    """TEMPEST's defaults with the scenario's operator options."""
-    return TempestConfig(final_min_wh=scenario.mission.final_battery_min_wh)
+    """TEMPEST's defaults with the scenario's operator options (section 2.10.1)."""
+    m = scenario.mission
+    return TempestConfig(
+        final_min_wh=m.final_battery_min_wh,
+        min_sun_elevation_deg=m.min_sun_elevation_deg,
+        avoid_shadow=m.avoid_shadow,
+        exclusion_polygons_xy_m=m.exclusion_polygons_xy_m,
+    )
 
 
 def default_cache_dir() -> Path:

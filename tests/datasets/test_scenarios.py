@@ -80,3 +80,33 @@ def test_bad_field_is_named(tmp_path: Path, old: str, new: str, field: str) -> N
     path.write_text(text.replace(old, new))
     with pytest.raises(ScenarioError, match=f"edited.toml.*{field}"):
         load_scenario(path)
+
+
+def test_operator_constraints_are_scenario_options(tmp_path: Path) -> None:
+    text = DEVON.read_text()
+    anchor = (
+        'max_slope_deg = { value = 15.0, status = "sourced", '
+        'ref = "section 2.9.1: slopes and side slopes up to 15 deg" }'
+    )
+    assert anchor in text
+    extra = "\n".join(
+        [
+            anchor,
+            'min_sun_elevation_deg = { value = 8.0, status = "assumed", reason = "test" }',
+            'avoid_shadow = { value = true, status = "assumed", reason = "test" }',
+            "exclusion_polygons_xy_m = { value = [[[0, 0], [100, 0], [100, 100]]], "
+            'status = "assumed", reason = "test" }',
+        ]
+    )
+    path = tmp_path / "ops.toml"
+    path.write_text(text.replace(anchor, extra))
+    m = load_scenario(path).mission
+    assert m.min_sun_elevation_deg == 8.0 and m.avoid_shadow is True
+    assert m.exclusion_polygons_xy_m == (((0.0, 0.0), (100.0, 0.0), (100.0, 100.0)),)
+    path.write_text(
+        text.replace(
+            anchor, anchor + '\navoid_shadow = { value = "yes", status = "assumed", reason = "t" }'
+        )
+    )
+    with pytest.raises(ScenarioError, match=r"mission\.avoid_shadow"):
+        load_scenario(path)
