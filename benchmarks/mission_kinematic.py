@@ -1,6 +1,7 @@
 """Wall time of a kinematic mission, by stage, and the size of its bag.
 
     .venv/bin/python benchmarks/mission_kinematic.py [--scenario devon-2001] [--repeat 3]
+        [--planner tempest|baseline]
 
 Runs the real mission (`sunsync.mission.run_mission`) `--repeat` times in one
 process and reads the stage timings it records in summary.json. The first run
@@ -24,14 +25,15 @@ def main() -> None:
     )
     ap.add_argument("--scenario", default="devon-2001")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--planner", default="tempest", choices=["tempest", "baseline"])
     args = ap.parse_args()
-    from sunsync.mission import run_mission
+    from sunsync.mission import Planner, run_mission
 
     runs = []
     for k in range(args.repeat):
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
-            s = run_mission(args.scenario, Path(d)).summary
+            s = run_mission(args.scenario, Path(d), planner=Planner(args.planner)).summary
             runs.append(
                 {
                     "total_s": time.perf_counter() - t0,
@@ -45,6 +47,7 @@ def main() -> None:
     result = {
         "benchmark": "mission_kinematic",
         "scenario": args.scenario,
+        "planner": args.planner,
         "repeat": args.repeat,
         "first_run_total_s": round(runs[0]["total_s"], 2),
         "median_warm": {k: round(statistics.median(r[k] for r in warm), 3) for k in runs[0]},

@@ -38,6 +38,9 @@ class FusionConfig:
     moving_speed_mps: float = 0.02  # slower than this counts as parked
     odom_translation_fraction: float = 0.03  # 1-sigma error per metre driven
     odom_yaw_rad_per_m: float = 0.002  # heading drift per metre driven
+    odom_yaw_fraction: float = (
+        0.03  # heading error per radian turned (wheel slip, turns on the spot)
+    )
     odom_floor_m: float = 0.002  # noise floor of one step
     odom_vertical_fraction: float = 0.3  # climb per metre driven: slopes up to ~17 deg
     odom_tilt_change_rad: float = 0.05  # roll/pitch change between keyframes
@@ -212,7 +215,8 @@ def fuse_batch(
         b = gtsam.Pose3(gtsam.Rot3.Yaw(kyaw[k]), gtsam.Point3(kxy[k, 0], kxy[k, 1], 0.0))
         dist = float(np.hypot(*(kxy[k] - kxy[k - 1])))
         sig_t = max(cfg.odom_translation_fraction * dist, cfg.odom_floor_m)
-        sig_yaw = max(cfg.odom_yaw_rad_per_m * dist, 1e-4)
+        turned = abs(float(np.angle(np.exp(1j * (kyaw[k] - kyaw[k - 1])))))
+        sig_yaw = max(cfg.odom_yaw_rad_per_m * dist, cfg.odom_yaw_fraction * turned, 1e-4)
         sig_z = max(cfg.odom_vertical_fraction * dist, cfg.odom_floor_m)
         sig_tilt = cfg.odom_tilt_change_rad
         sigmas = np.array([sig_tilt, sig_tilt, sig_yaw, sig_t, sig_t, sig_z])

@@ -123,8 +123,13 @@ def _follow(
             idx += 1  # the wait is over
             waiting = path_speed[idx] == 0.0 and idx < n - 1
         if not done and not hold and waiting:
+            # turning on the spot pivots about the rear axle's centre (its wheels
+            # counter-rotate), so base_link, L/2 ahead, swings sideways
             err = (path_yaw[idx] - yaw + np.pi) % (2.0 * np.pi) - np.pi
             yaw_rate = max(-turn_rate, min(turn_rate, err / dt))
+            vy = yaw_rate * axle_sep / 2.0
+            x -= vy * np.sin(yaw) * dt
+            y += vy * np.cos(yaw) * dt
             yaw += yaw_rate * dt
         elif not done and not hold:
             # progress: nearest path point ahead, never past the next wait sample
