@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
-import rasterio
-import rasterio.errors
-from rasterio.crs import CRS as RioCRS
-from rasterio.transform import Affine
 from sunsync.datasets.lighting.maps import LightingMaps
 from sunsync.datasets.lighting.shadows import LightingError
 from sunsync.datasets.terrain import Dem
+from sunsync.datasets.terrain.geotiff import write_band_stack
 
 EXPORTS = ("shadow", "incidence")
 
@@ -49,40 +44,16 @@ def export_geotiff_stack(
             f"lighting maps of shape {maps.shadowed.shape} do not fit a DEM of shape "
             f"{(rows, cols)}; export the maps with the DEM they were computed on"
         )
-    xmin, _, _, ymax = dem.extent_xy_m
-    dtype = "uint8" if what == "shadow" else "float32"
-    try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise LightingError(f"cannot write GeoTIFF {path}: {exc}; does its folder exist?") from None
-    os.close(fd)
-    try:
-        with rasterio.open(
-            tmp_name,
-            "w",
-            driver="GTiff",
-            height=rows,
-            width=cols,
-            count=n_times,
-            dtype=dtype,
-            crs=RioCRS.from_wkt(dem.crs_wkt),
-            transform=Affine(dem.cell_size_m, 0.0, xmin, 0.0, -dem.cell_size_m, ymax),
-            compress="deflate",
-        ) as dst:
-            for k in range(n_times):  # one band per time
-                if what == "shadow":
-                    band = maps.shadowed[k].astype(np.uint8)
-                else:
-                    band = maps.cos_incidence(k)
-                dst.write(band[::-1, :], k + 1)
-                dst.set_band_description(k + 1, iso_utc(int(maps.t_ns[k])))
-        os.chmod(tmp_name, 0o644)  # mkstemp makes it 0600
-        os.replace(tmp_name, path)
-    except (rasterio.errors.RasterioError, OSError) as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp_name)
-        raise LightingError(f"cannot write GeoTIFF {path}: {exc}") from None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp_name)
-        raise
+    if what == "shadow":
+        bands = (maps.shadowed[k].astype(np.uint8) for k in range(n_times))
+    else:
+        bands = (maps.cos_incidence(k) for k in range(n_times))
+    write_band_stack(
+        dem,
+        path,
+        bands,
+        n_times,
+        "uint8" if what == "shadow" else "float32",
+        descriptions=[iso_utc(int(t)) for t in maps.t_ns],
+        error=LightingError,
+    )

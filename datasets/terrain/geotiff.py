@@ -7,7 +7,9 @@ import contextlib
 import math
 import os
 import tempfile
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyproj
@@ -17,7 +19,7 @@ from numpy.typing import NDArray
 from rasterio.crs import CRS as RioCRS
 from rasterio.transform import Affine
 from sunsync.datasets.bodies import BODY_CONSTANTS, Body
-from sunsync.datasets.errors import DemError
+from sunsync.datasets.errors import DemError, SunsyncError
 from sunsync.datasets.terrain.dem import Dem, bilinear_at_indices, local_crs
 
 # A reprojected grid larger than this is almost surely a wrong cell size or a
@@ -197,13 +199,32 @@ def write_geotiff(dem: Dem, path: str | os.PathLike[str]) -> None:
     """Write the DEM as a north-up float32 GeoTIFF in its local CRS, nodata
     NaN, deflate-compressed. Atomic: written to a temporary file in the same
     folder, then moved over `path` with os.replace."""
+    write_band_stack(dem, path, [dem.elevation_m.astype(np.float32)], 1, "float32", nodata=np.nan)
+
+
+def write_band_stack(
+    dem: Dem,
+    path: str | os.PathLike[str],
+    bands: Iterable[NDArray[Any]],
+    count: int,
+    dtype: str,
+    *,
+    nodata: float | None = None,
+    descriptions: Sequence[str] | None = None,
+    error: type[SunsyncError] = DemError,
+) -> None:
+    """Write `count` bands (each on the DEM's grid, row 0 south; streamed, so a long
+    stack need not fit in memory at once) as one north-up GeoTIFF in
+    the DEM's CRS, deflate-compressed, with optional band descriptions. Atomic: a
+    temporary file in the same folder, then os.replace; a failure raises `error`
+    naming the file and leaves nothing behind."""
     path = Path(path)
     rows, cols = dem.shape
     xmin, _, _, ymax = dem.extent_xy_m
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:
-        raise DemError(f"cannot write GeoTIFF {path}: {exc}; does its folder exist?") from None
+        raise error(f"cannot write GeoTIFF {path}: {exc}; does its folder exist?") from None
     os.close(fd)
     try:
         with rasterio.open(
@@ -212,20 +233,23 @@ def write_geotiff(dem: Dem, path: str | os.PathLike[str]) -> None:
             driver="GTiff",
             height=rows,
             width=cols,
-            count=1,
-            dtype="float32",
+            count=count,
+            dtype=dtype,
             crs=RioCRS.from_wkt(dem.crs_wkt),
             transform=_north_up(xmin, ymax, dem.cell_size_m),
-            nodata=np.nan,
+            nodata=nodata,
             compress="deflate",
         ) as dst:
-            dst.write(dem.elevation_m[::-1, :].astype(np.float32), 1)
+            for k, band in enumerate(bands, start=1):
+                dst.write(np.asarray(band)[::-1, :], k)
+                if descriptions is not None:
+                    dst.set_band_description(k, descriptions[k - 1])
         os.chmod(tmp_name, 0o644)  # mkstemp makes it 0600
         os.replace(tmp_name, path)
     except (rasterio.errors.RasterioError, OSError) as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp_name)
-        raise DemError(f"cannot write GeoTIFF {path}: {exc}") from None
+        raise error(f"cannot write GeoTIFF {path}: {exc}") from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp_name)
