@@ -290,7 +290,7 @@ class KinematicWorld:
             0.0,
             0,
         )
-        self.sensor_state = SensorState.start(self.state.x_m, self.state.y_m, self.state.yaw_rad)
+        self.sensor_state = SensorState.start()
         self.t_ns = self.start_ns
         self.last_power_ns = self.start_ns
         self.energy_wh = scenario.rover.battery.capacity_wh  # starts full

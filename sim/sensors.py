@@ -63,9 +63,8 @@ class SensorState:
     odom_xy_yaw: FloatArray  # on-board dead reckoning in `odom`
 
     @classmethod
-    def start(cls, x_m: float, y_m: float, yaw_rad: float) -> SensorState:
-        # `odom` starts coincident with base_link at power-up (REP-105).
-        del x_m, y_m, yaw_rad
+    def start(cls) -> SensorState:
+        """At power-up: wheels at zero ticks, `odom` coincident with base_link (REP-105)."""
         return cls(np.zeros(4), np.zeros(4, dtype=np.int64), np.zeros(3))
 
 
