@@ -440,6 +440,86 @@ def required_chain(
 
 
 @njit(cache=True)
+def relax_forward(
+    E: FloatArray,
+    k: int,
+    u: int,
+    nbr: NDArray[np.int64],
+    steps: NDArray[np.int64],
+    dnorm: FloatArray,
+    dload: FloatArray,
+    cnorm: FloatArray,
+    cload: float,
+    lit: NDArray[np.bool_],
+    best_h: NDArray[np.int16],
+    sun: FloatArray,
+    direct_w: FloatArray,
+    diffuse_w: FloatArray,
+    drive_ok: NDArray[np.bool_],
+    prm: FloatArray,
+    charge_steps: int,
+    avoid_shadow: bool,
+    use_energy: bool,
+) -> None:
+    """Push the energy E[k, u] along every move, charge and wait out of (u, k), keeping
+    at each successor the most energy with which it can be reached. The most energy
+    dominates because the battery step is monotone. With use_energy False every step
+    costs nothing, so only time, shadow and Sun-elevation limits remain."""
+    K = E.shape[0] - 1
+    J = steps.shape[1]
+    reserve, cap, eta_c, eta_d, conv, dt_h = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5]
+    e0 = E[k, u]
+    for d in range(8):
+        u2 = nbr[u, d]
+        if u2 < 0:
+            continue
+        for j in range(J):
+            n = steps[d, j]
+            if k + n > K:
+                continue
+            e = e0
+            ok = True
+            for i in range(n):
+                t = k + i
+                occ = u if 2 * i + 1 < n else u2
+                lf = lit[t, occ]
+                if (avoid_shadow and not lf) or not drive_ok[t]:
+                    ok = False
+                    break
+                if use_energy:
+                    de = step_wh(
+                        dnorm[u, d], t, lf, dload[u, d, j], sun, direct_w, diffuse_w, conv, dt_h
+                    )
+                    e = forward_step(e, de, cap, eta_c, eta_d)
+                    if e < reserve:
+                        ok = False
+                        break
+            if ok and e > E[k + n, u2]:
+                E[k + n, u2] = e
+    for code in (CHARGE, WAIT):
+        m = charge_steps if code == CHARGE else 1
+        if m <= 0 or k + m > K:
+            continue
+        h = best_h[k + m // 2, u]
+        e = e0
+        ok = True
+        for i in range(m):
+            t = k + i
+            lf = lit[t, u]
+            if avoid_shadow and not lf:
+                ok = False
+                break
+            if use_energy:
+                de = step_wh(cnorm[u, h], t, lf, cload, sun, direct_w, diffuse_w, conv, dt_h)
+                e = forward_step(e, de, cap, eta_c, eta_d)
+                if e < reserve:
+                    ok = False
+                    break
+        if ok and e > E[k + m, u]:
+            E[k + m, u] = e
+
+
+@njit(cache=True)
 def forward_leg(
     entry_l: int,
     entry_E: FloatArray,
@@ -464,79 +544,20 @@ def forward_leg(
 ) -> FloatArray:
     """Forward reachability over one leg: the most battery energy with which each
     (cell, step) can be reached (-inf: unreachable), from energies entry_E[k] at the
-    entry cell; returns the series at the goal cell. The most energy dominates because
-    the battery step is monotone. With use_energy False every step costs nothing, so
-    only time, shadow and Sun-elevation limits remain."""
+    entry cell; returns the series at the goal cell."""
     K = entry_E.shape[0] - 1
-    J = steps.shape[1]
-    reserve, cap, eta_c, eta_d, conv, dt_h = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5]
     E = np.full((K + 1, n_cells), -INF)
     if entry_l >= 0:
         for k in range(K + 1):
             E[k, entry_l] = entry_E[k]
     for k in range(K + 1):
         for u in range(n_cells):
-            e0 = E[k, u]
-            if e0 == -INF or u == goal_l:
+            if E[k, u] == -INF or u == goal_l:
                 continue
-            for d in range(8):
-                u2 = nbr[u, d]
-                if u2 < 0:
-                    continue
-                for j in range(J):
-                    n = steps[d, j]
-                    if k + n > K:
-                        continue
-                    e = e0
-                    ok = True
-                    for i in range(n):
-                        t = k + i
-                        occ = u if 2 * i + 1 < n else u2
-                        lf = lit[t, occ]
-                        if (avoid_shadow and not lf) or not drive_ok[t]:
-                            ok = False
-                            break
-                        if use_energy:
-                            de = step_wh(
-                                dnorm[u, d],
-                                t,
-                                lf,
-                                dload[u, d, j],
-                                sun,
-                                direct_w,
-                                diffuse_w,
-                                conv,
-                                dt_h,
-                            )
-                            e = forward_step(e, de, cap, eta_c, eta_d)
-                            if e < reserve:
-                                ok = False
-                                break
-                    if ok and e > E[k + n, u2]:
-                        E[k + n, u2] = e
-            for code in (CHARGE, WAIT):
-                m = charge_steps if code == CHARGE else 1
-                if m <= 0 or k + m > K:
-                    continue
-                h = best_h[k + m // 2, u]
-                e = e0
-                ok = True
-                for i in range(m):
-                    t = k + i
-                    lf = lit[t, u]
-                    if avoid_shadow and not lf:
-                        ok = False
-                        break
-                    if use_energy:
-                        de = step_wh(
-                            cnorm[u, h], t, lf, cload, sun, direct_w, diffuse_w, conv, dt_h
-                        )
-                        e = forward_step(e, de, cap, eta_c, eta_d)
-                        if e < reserve:
-                            ok = False
-                            break
-                if ok and e > E[k + m, u]:
-                    E[k + m, u] = e
+            relax_forward(
+                E, k, u, nbr, steps, dnorm, dload, cnorm, cload, lit, best_h, sun,
+                direct_w, diffuse_w, drive_ok, prm, charge_steps, avoid_shadow, use_energy,
+            )  # fmt: skip
     out = np.full(K + 1, -INF)
     if goal_l >= 0:
         out[:] = E[:, goal_l]
@@ -583,9 +604,7 @@ def earliest_finish(
     at the first step that reaches the final goal with enough energy."""
     K = lit.shape[0] - 1
     n = nbr.shape[0]
-    J = steps.shape[1]
     G = goal_state.shape[0]
-    reserve, cap, eta_c, eta_d, conv, dt_h = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5]
     E = np.full((K + 1, n), -INF)
     E[k0, start_state] = energy0
     is_goal = np.zeros(n, dtype=np.bool_)
@@ -603,53 +622,10 @@ def earliest_finish(
             elif next_entry[g] >= 0 and E[k, s] > E[k, next_entry[g]]:
                 E[k, next_entry[g]] = E[k, s]
         for u in range(n):
-            e0 = E[k, u]
-            if e0 == -INF or is_goal[u]:
+            if E[k, u] == -INF or is_goal[u]:
                 continue
-            for d in range(8):
-                u2 = nbr[u, d]
-                if u2 < 0:
-                    continue
-                for j in range(J):
-                    m = steps[d, j]
-                    if k + m > K:
-                        continue
-                    e = e0
-                    ok = True
-                    for i in range(m):
-                        t = k + i
-                        occ = u if 2 * i + 1 < m else u2
-                        lf = lit[t, occ]
-                        if (avoid_shadow and not lf) or not drive_ok[t]:
-                            ok = False
-                            break
-                        de = step_wh(
-                            dnorm[u, d], t, lf, dload[u, d, j], sun, direct_w, diffuse_w, conv, dt_h
-                        )
-                        e = forward_step(e, de, cap, eta_c, eta_d)
-                        if e < reserve:
-                            ok = False
-                            break
-                    if ok and e > E[k + m, u2]:
-                        E[k + m, u2] = e
-            for code in (CHARGE, WAIT):
-                m = charge_steps if code == CHARGE else 1
-                if k + m > K:
-                    continue
-                h = best_h[k + m // 2, u]
-                e = e0
-                ok = True
-                for i in range(m):
-                    t = k + i
-                    lf = lit[t, u]
-                    if avoid_shadow and not lf:
-                        ok = False
-                        break
-                    de = step_wh(cnorm[u, h], t, lf, cload, sun, direct_w, diffuse_w, conv, dt_h)
-                    e = forward_step(e, de, cap, eta_c, eta_d)
-                    if e < reserve:
-                        ok = False
-                        break
-                if ok and e > E[k + m, u]:
-                    E[k + m, u] = e
+            relax_forward(
+                E, k, u, nbr, steps, dnorm, dload, cnorm, cload, lit, best_h, sun,
+                direct_w, diffuse_w, drive_ok, prm, charge_steps, avoid_shadow, True,
+            )  # fmt: skip
     return -1
