@@ -320,3 +320,44 @@ def plan(
         f"{100 * (s['azimuth_within_15deg_fraction'] or 0):.0f} % (azimuth)\n"
         f"margin: {margin}\nfiles: {out}"
     )
+
+
+@app.command("view")
+@one_line_errors
+def view(
+    bag: Annotated[Path, typer.Argument(help="A recorded bag (folder or file), ROS 1 or ROS 2.")],
+    save: Annotated[
+        Path | None,
+        typer.Option(help="Also save the recording here (.rrd); default without a display."),
+    ] = None,
+    spawn: Annotated[
+        bool | None,
+        typer.Option(
+            "--spawn/--no-spawn", help="Open the rerun viewer (default: when a display exists)."
+        ),
+    ] = None,
+    json_out: JsonFlag = False,
+) -> None:
+    """Open a recorded mission in rerun: fused and true trajectories, plan, maps, images,
+    battery, executive status and autonomy mode on one `mission` timeline."""
+    from rich.progress import Progress, SpinnerColumn, TextColumn
+
+    from sunsync.view import view_bag
+
+    if not bag.exists():
+        raise SunsyncError(f"bag {bag} does not exist; pass a bag folder or file")
+    with Progress(
+        SpinnerColumn(),
+        TextColumn("reading {task.fields[n]} messages"),
+        transient=True,
+        console=None if not json_out else _stderr_console(),
+    ) as progress:
+        task = progress.add_task("view", n=0)
+        result = view_bag(bag, save, spawn, lambda n: progress.update(task, n=n))
+    if json_out:
+        _print_json(result)
+        return
+    logged = ", ".join(f"{k} ({v})" for k, v in result["entities"].items())
+    rrd = result["rrd"]
+    where = f"saved {rrd}; open it with `rerun {rrd}`" if rrd else "sent to the viewer"
+    typer.echo(f"{bag}: {where}\nlogged: {logged}")
