@@ -35,6 +35,24 @@ def test_devon_2001_matches_the_paper() -> None:
     assert sc.mission.start_window_s == 86400.0
 
 
+def test_devon_2001_long_circles_the_promontory() -> None:
+    """Section 3.5 and Fig. 18: 9.1 km, the same terrain, all the way around the promontory."""
+    sc, first = load_scenario("devon-2001-long"), load_scenario("devon-2001")
+    assert sc.terrain == first.terrain and sc.rover == first.rover
+    goals = np.array([sc.mission.start_xy_m, *sc.mission.goals_xy_m])
+    legs = np.hypot(*np.diff(goals, axis=0).T)
+    assert np.allclose(legs, 400.0, atol=60.0)  # "intervals of approximately 400 m"
+    assert 8800.0 <= legs.sum() <= 9400.0  # 9.1 km, measured along the goals
+    assert sc.mission.goals_xy_m[-1] == sc.mission.start_xy_m
+    x, y = goals[:, 0], goals[:, 1]
+    assert np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) < 0  # clockwise
+    # the promontory lies inside the circuit: the winding number about it is -1 (clockwise)
+    px = first.terrain.synthetic["promontory_x_m"]
+    py = first.terrain.synthetic["promontory_y_m"]
+    angles = np.unwrap(np.arctan2(y - py, x - px))
+    assert round((angles[-1] - angles[0]) / (2 * np.pi)) == -1
+
+
 def test_missing_scenario() -> None:
     with pytest.raises(ScenarioNotFound, match="no-such"):
         load_scenario("no-such")
