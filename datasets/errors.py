@@ -32,3 +32,38 @@ class EphemerisError(SunsyncError):
 
 class InfeasiblePlan(SunsyncError):
     """No route or schedule satisfies the mission's constraints."""
+
+
+class FusionError(SunsyncError):
+    """Too little, or unusable, sensor data to fuse a trajectory."""
+
+
+class SceneError(SunsyncError):
+    """A simulated world's geometry that cannot be ray cast: a malformed mesh."""
+
+
+class SensorConfigError(SunsyncError):
+    """A simulated sensor's configuration that cannot work: a bad rate, size or window."""
+
+
+class TopicMapError(SunsyncError):
+    """A topic map (TOML) that does not parse or validate, or that names a topic,
+    type or frame the bag does not have."""
+
+
+class InjectionError(SunsyncError):
+    """A fault/delay/operator timeline TOML that does not parse or does not validate."""
+
+
+class StereoConfigError(SunsyncError):
+    """A stereo parameters TOML, or a camera calibration pair, that does not parse or
+    validate (names the file, field and value, and the fix)."""
+
+
+class PerceptionConfigError(SunsyncError):
+    """Traversability-grid or virtual-bumper parameters, or perception inputs (image
+    sizes, encodings), that cannot work."""
+
+
+class OperatorCommandError(SunsyncError):
+    """An operator command (a JSON line of the live channel) that cannot be used."""

@@ -74,9 +74,67 @@ def quat_from_rpy(roll: FloatArray, pitch: FloatArray, yaw: FloatArray) -> Float
     return np.asarray(Rotation.from_euler("ZYX", angles).as_quat(scalar_first=True))
 
 
-def _on_period(t_ns: NDArray[np.int64], rate_hz: float) -> NDArray[np.intp]:
+def on_period(t_ns: NDArray[np.int64], rate_hz: float) -> NDArray[np.intp]:
+    """Indices of the samples that fall on a sensor's period (stamps multiple of it)."""
     period = round(1e9 / rate_hz)
     return np.flatnonzero(t_ns % period == 0)
+
+
+def encoder_ticks(wheel_angle_rad: FloatArray, ticks_per_rad: float) -> NDArray[np.int64]:
+    """Integer encoder counts of cumulative wheel angles (the count below the angle)."""
+    return np.floor(np.asarray(wheel_angle_rad) * ticks_per_rad).astype(np.int64)
+
+
+def gnss_fixes(
+    t_ns: NDArray[np.int64],
+    enu_m: FloatArray,
+    sigma_m: float,
+    frame: EnuFrame,
+    rng: np.random.Generator,
+) -> Records:
+    """`/gnss/fix` records: true antenna positions in map (N, 3) plus white noise of
+    `sigma_m` per axis, as geodetic fixes with that covariance."""
+    enu = enu_m + sigma_m * rng.standard_normal(enu_m.shape)
+    lat, lon, alt = frame.to_geodetic(enu)
+    var = sigma_m**2
+    cov = (var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var)
+    return [
+        ("/gnss/fix", GnssFix(int(t), "gnss", float(a), float(o), float(h), cov))
+        for t, a, o, h in zip(t_ns, lat, lon, alt, strict=True)
+    ]
+
+
+def tilt_records(
+    t_ns: NDArray[np.int64],
+    roll_rad: FloatArray,
+    pitch_rad: FloatArray,
+    sigma_rad: float,
+    rng: np.random.Generator,
+) -> Records:
+    """`/tilt` records: true roll and pitch plus white noise of `sigma_rad`."""
+    noise = sigma_rad * rng.standard_normal((len(t_ns), 2))
+    return [
+        ("/tilt", Tilt(int(t), "base_link", float(r + nr), float(p + npt), sigma_rad**2))
+        for t, r, p, (nr, npt) in zip(t_ns, roll_rad, pitch_rad, noise, strict=True)
+    ]
+
+
+def battery_state(
+    t_ns: int, bus: str, energy_wh: float, capacity_wh: float, battery_w: float
+) -> BatteryState:
+    """One bus's `BatteryState`: voltage follows its state of charge over the lead-acid
+    span, current is its power into the battery at that voltage."""
+    soc = energy_wh / capacity_wh
+    volts = EMPTY_BUS_V + (FULL_BUS_V - EMPTY_BUS_V) * soc
+    return BatteryState(
+        t_ns,
+        bus,
+        volts,
+        battery_w / volts,
+        energy_wh / NOMINAL_BUS_V,
+        capacity_wh / NOMINAL_BUS_V,
+        soc,
+    )
 
 
 class SensorModel:
@@ -91,7 +149,7 @@ class SensorModel:
         out += self._odometry(m, state)
         out += self._gnss(m)
         out += self._tilt(m)
-        out += [("/clock", Clock(int(t))) for t in m.t_ns[_on_period(m.t_ns, 1.0)]]
+        out += [("/clock", Clock(int(t))) for t in m.t_ns[on_period(m.t_ns, 1.0)]]
         return out
 
     def _odometry(self, m: TrueMotion, state: SensorState) -> Records:
@@ -100,11 +158,11 @@ class SensorModel:
         slip = 1.0 + sc.sensors.wheel_slip_sigma * self.rng.standard_normal(m.wheel_radps.shape)
         angle = state.wheel_angle_rad + np.cumsum(m.wheel_radps * slip * m.dt_s, axis=0)
         state.wheel_angle_rad = angle[-1].copy()
-        idx = _on_period(m.t_ns, sc.sensors.odometry_rate_hz)
+        idx = on_period(m.t_ns, sc.sensors.odometry_rate_hz)
         if idx.size == 0:
             return []
         t = m.t_ns[idx]
-        ticks = np.floor(angle[idx] * self.ticks_per_rad).astype(np.int64)
+        ticks = encoder_ticks(angle[idx], self.ticks_per_rad)
         period_s = 1.0 / sc.sensors.odometry_rate_hz
         dticks = np.diff(np.vstack([state.last_ticks, ticks]), axis=0)
         state.last_ticks = ticks[-1].copy()
@@ -206,36 +264,18 @@ class SensorModel:
 
     def _gnss(self, m: TrueMotion) -> Records:
         s = self.scenario.sensors
-        idx = _on_period(m.t_ns, s.gnss_rate_hz)
+        idx = on_period(m.t_ns, s.gnss_rate_hz)
         if idx.size == 0:
             return []
         enu = np.column_stack([m.x_m[idx], m.y_m[idx], m.z_m[idx]])
-        enu = enu + s.gnss_sigma_m * self.rng.standard_normal(enu.shape)
-        lat, lon, alt = self.frame.to_geodetic(enu)
-        var = s.gnss_sigma_m**2
-        cov = (var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var)
-        return [
-            ("/gnss/fix", GnssFix(int(t), "gnss", float(a), float(o), float(h), cov))
-            for t, a, o, h in zip(m.t_ns[idx], lat, lon, alt, strict=True)
-        ]
+        return gnss_fixes(m.t_ns[idx], enu, s.gnss_sigma_m, self.frame, self.rng)
 
     def _tilt(self, m: TrueMotion) -> Records:
         s = self.scenario.sensors
-        idx = _on_period(m.t_ns, s.tilt_rate_hz)
-        noise = s.tilt_sigma_rad * self.rng.standard_normal((idx.size, 2))
-        return [
-            (
-                "/tilt",
-                Tilt(
-                    int(m.t_ns[i]),
-                    "base_link",
-                    float(m.roll_rad[i] + nr),
-                    float(m.pitch_rad[i] + npt),
-                    s.tilt_sigma_rad**2,
-                ),
-            )
-            for i, (nr, npt) in zip(idx, noise, strict=True)
-        ]
+        idx = on_period(m.t_ns, s.tilt_rate_hz)
+        return tilt_records(
+            m.t_ns[idx], m.roll_rad[idx], m.pitch_rad[idx], s.tilt_sigma_rad, self.rng
+        )
 
     def power_records(
         self, t_ns: NDArray[np.int64], bal: PowerBalance, energy_wh: FloatArray
@@ -246,24 +286,11 @@ class SensorModel:
         eta = sc.true.power_conversion_efficiency
         out: Records = []
         for k, t in enumerate(t_ns):
-            soc = float(energy_wh[k] / cap_wh)
-            volts = EMPTY_BUS_V + (FULL_BUS_V - EMPTY_BUS_V) * soc
-            amps = float(bal.battery_w[k]) / 2 / volts
             for bus in ("bus_a", "bus_b"):
-                out.append(
-                    (
-                        f"/power/{bus}",
-                        BatteryState(
-                            int(t),
-                            bus,
-                            volts,
-                            amps,
-                            float(energy_wh[k]) / 2 / NOMINAL_BUS_V,
-                            cap_wh / 2 / NOMINAL_BUS_V,
-                            soc,
-                        ),
-                    )
+                state = battery_state(
+                    int(t), bus, float(energy_wh[k]) / 2, cap_wh / 2, float(bal.battery_w[k]) / 2
                 )
+                out.append((f"/power/{bus}", state))
             half = float(bal.solar_w[k]) / 2
             out.append(
                 (
