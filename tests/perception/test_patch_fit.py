@@ -1,0 +1,95 @@
+"""The vectorised patch fits against a slow per-patch loop with numpy's lstsq."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sunsync.perception.patch_fit import box_sum, patch_metrics
+
+CELL_M = 0.25
+
+
+def slow_patch_metrics(pts: np.ndarray, shape: tuple[int, int], k: int, min_points: int) -> dict:
+    """Per patch: gather its points, fit z = a x + b y + c with lstsq, report slope,
+    RMS residual, and the largest per-cell height std (cells with >= 3 points)."""
+    rows, cols = shape
+    ci = np.floor(pts[:, 0] / CELL_M).astype(int)
+    ri = np.floor(pts[:, 1] / CELL_M).astype(int)
+    out = {k_: np.full(shape, np.nan) for k_ in ("slope", "rough", "step", "even", "height")}
+    h = k // 2
+    for r in range(rows):
+        for c in range(cols):
+            win = (np.abs(ri - r) <= h) & (np.abs(ci - c) <= h)
+            cells = {(a, b) for a, b in zip(ri[win], ci[win], strict=True)}
+            out["even"][r, c] = len(cells) / k**2
+            p = pts[win]
+            if len(p) < min_points:
+                continue
+            a_mat = np.column_stack([p[:, 0], p[:, 1], np.ones(len(p))])
+            coef, *_ = np.linalg.lstsq(a_mat, p[:, 2], rcond=None)
+            res = p[:, 2] - a_mat @ coef
+            out["slope"][r, c] = np.arctan(np.hypot(coef[0], coef[1]))
+            out["height"][r, c] = coef @ [(c + 0.5) * CELL_M, (r + 0.5) * CELL_M, 1.0]
+            out["rough"][r, c] = np.sqrt(np.sum(res**2) / (len(p) - 3))
+            stds = [
+                np.std(pts[(ri == a) & (ci == b), 2])
+                for a, b in cells
+                if ((ri == a) & (ci == b)).sum() >= 3
+            ]
+            out["step"][r, c] = max(stds, default=0.0)
+    return out
+
+
+@pytest.mark.parametrize("k", [1, 3, 5])
+def test_vectorised_fit_matches_slow_reference(k: int) -> None:
+    rng = np.random.default_rng(7)
+    shape = (6, 8)
+    n = 600
+    x = rng.uniform(-0.1, shape[1] * CELL_M + 0.1, n)  # some points fall off the grid
+    y = rng.uniform(-0.1, shape[0] * CELL_M + 0.1, n)
+    z = 0.3 * x - 0.1 * y + 0.05 * rng.standard_normal(n) + 0.2 * (x > 1.0)
+    pts = np.column_stack([x, y, z])
+    inside = (x >= 0) & (x < shape[1] * CELL_M) & (y >= 0) & (y < shape[0] * CELL_M)
+    fast = patch_metrics(pts, shape, CELL_M, k, min_points=5, min_cell_points=3)
+    slow = slow_patch_metrics(pts[inside], shape, k, min_points=5)
+    # closed-form normal equations vs lstsq in float64: agreement to ~1e-9
+    np.testing.assert_allclose(fast.slope_rad, slow["slope"], atol=1e-9, equal_nan=True)
+    np.testing.assert_allclose(fast.roughness_m, slow["rough"], atol=1e-9, equal_nan=True)
+    np.testing.assert_allclose(fast.step_m, slow["step"], atol=1e-9, equal_nan=True)
+    np.testing.assert_allclose(fast.evenness, slow["even"], atol=1e-12)
+    np.testing.assert_allclose(fast.height_m, slow["height"], atol=1e-9, equal_nan=True)
+
+
+def test_box_sum_against_loop() -> None:
+    rng = np.random.default_rng(1)
+    a = rng.random((5, 7))
+    got = box_sum(a, 3)
+    padded = np.pad(a, 1)
+    ref = np.array([[padded[r : r + 3, c : c + 3].sum() for c in range(7)] for r in range(5)])
+    np.testing.assert_allclose(got, ref, atol=1e-12)
+
+
+def test_collinear_points_give_no_fit() -> None:
+    x = np.linspace(0.01, 0.99, 50)
+    pts = np.column_stack([x, np.full_like(x, 0.1), 0.2 * x])  # all on one line
+    m = patch_metrics(pts, (4, 4), CELL_M, 3, min_points=5)
+    assert np.isnan(m.slope_rad).all()
+
+
+def test_patch_slope_agrees_with_horn_on_a_smooth_dem() -> None:
+    """The plane fit over a patch of DEM cell centres against GDAL-style Horn slope
+    (datasets.terrain, checked against GDAL) on a smooth surface."""
+    from sunsync.datasets.terrain import horn_slope_rad
+
+    cell = 0.25
+    n = 40
+    ax = (np.arange(n) + 0.5) * cell
+    xx, yy = np.meshgrid(ax, ax)
+    z = 0.15 * xx - 0.08 * yy + 0.3 * np.sin(xx / 3.0) * np.cos(yy / 4.0)
+    horn = horn_slope_rad(z, cell)
+    pts = np.column_stack([xx.ravel(), yy.ravel(), z.ravel()])
+    fit = patch_metrics(pts, (n, n), cell, 3, min_points=9, min_cell_points=1)
+    inner = (slice(2, -2), slice(2, -2))
+    # both are 3 x 3 stencils of a surface with curvature ~0.03 /m: well under 0.1 deg apart
+    diff = np.degrees(np.abs(fit.slope_rad[inner] - horn[inner]))
+    assert diff.max() < 0.1
