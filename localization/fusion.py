@@ -12,7 +12,9 @@ Wheel odometry is planar: it says little about z, roll or pitch, which the
 factor bounds only by what terrain allows (a climb of 0.3 m per metre); GNSS
 fixes z, and a weak attitude factor keeps each keyframe's roll and pitch within
 terrain slopes (about 9 degrees, 1-sigma) until the tilt factor replaces it.
-(Tilt, heading and iSAM2 come with the localization issue.)
+`sensor_set.fuse` is the general entry point (tilt, heading, IMU, bags);
+`online.OnlineFuser` is its iSAM2 counterpart. This module keeps the mission's
+GNSS-and-odometry batch and the pieces both share.
 """
 
 from __future__ import annotations
@@ -22,19 +24,21 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import GnssFix, Odometry
+from sunsync.localization.keyframes import select_keyframes_all
 
 FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class FusionConfig:
-    keyframe_rate_hz: float = 1.0
-    heartbeat_s: float = 60.0
+    """Fusion parameters; every one is *assumed* (the paper gives none) unless noted."""
+
+    keyframe_rate_hz: float = 2.0  # while moving: 15 cm apart at 0.3 m/s (see keyframes.py)
+    heartbeat_s: float = 60.0  # while parked
     moving_speed_mps: float = 0.02  # slower than this counts as parked
     odom_translation_fraction: float = 0.03  # 1-sigma error per metre driven
     odom_yaw_rad_per_m: float = 0.002  # heading drift per metre driven
@@ -44,29 +48,77 @@ class FusionConfig:
     odom_floor_m: float = 0.002  # noise floor of one step
     odom_vertical_fraction: float = 0.3  # climb per metre driven: slopes up to ~17 deg
     odom_tilt_change_rad: float = 0.05  # roll/pitch change between keyframes
+    odom_velocity_floor_mps: float = 0.02  # a wheel speed is never better than this
     ground_tilt_sigma_rad: float = 0.15  # a ground vehicle's roll and pitch stay near terrain slope
     gnss_floor_m: float = 0.01  # never trust a fix more than this, whatever it claims
-    gnss_association_s: float = 0.05  # a fix within this of a keyframe is attached to it
+    gnss_default_sigma_m: float = 5.0  # a fix without covariance: a stand-alone receiver
+    gnss_association_s: float = 0.05  # a measurement within this of a keyframe is attached to it
     huber_k: float = 1.345
+    heading_floor_rad: float = 1e-3  # dual-antenna heading: never better than 0.06 deg
+    tilt_floor_rad: float = 1e-3
+    imu_orientation_floor_rad: float = 2e-3
+    unmodelled_speed_mps: float = 1.0  # bound on motion no sensor measures, per second
+    unmodelled_turn_radps: float = 0.5
+    gravity_mps2: float = 9.80665  # set the body's for the Moon or Mars
+    # Per sample, at the IMU's rate. A driving rover's accelerometer sees vibration: on
+    # robot_localization's test2.bag its forward reading differs from the differentiated
+    # wheel speed by 0.95 m/s^2 rms (after 0.1 s smoothing), far above the 0.005 its
+    # covariance claims, so the floor is 1 m/s^2; the gyro's likewise.
+    imu_accel_noise_floor_mps2: float = 1.0
+    imu_gyro_noise_floor_radps: float = 0.02
+    imu_accel_bias_walk_mps2: float = 1e-3  # per sqrt(s)
+    imu_gyro_bias_walk_radps: float = 1e-4
+    imu_accel_bias_prior_mps2: float = 0.1
+    imu_gyro_bias_prior_radps: float = 0.01
+    vo_translation_fraction: float = 0.01  # stereo VO: 1-sigma per metre between keyframes
+    vo_rotation_rad_per_m: float = 0.002
+    vo_floor_m: float = 0.001
+    vo_floor_rad: float = 0.001
+    initial_yaw_baseline_m: float = 2.0  # GNSS track used for the first yaw (no heading)
+    min_samples: int = 10  # fewer samples than this in every motion stream: too little to fuse
+    min_span_s: float = 1.0
 
 
 @dataclass(frozen=True)
 class FusedTrajectory:
+    """base_link in the world frame `frame_id` at the keyframes.
+
+    `fuse_batch` (the mission) works in `map`. `sensor_set.fuse` works in a world
+    whose origin is the first fused position and whose axes are those of the absolute
+    orientation sensor when one is fused (IMU orientation or GNSS heading; ENU), of
+    ENU when GNSS positions are fused, else of the first pose; `origin_enu_m` is
+    then where that origin lies in the GNSS ENU frame (None without GNSS).
+    `pose_covariance` holds (N, 6, 6) marginal covariances in ROS order (x y z rx ry
+    rz, world axes) at the keyframes that were asked for, NaN elsewhere."""
+
     t_ns: NDArray[np.int64]
-    position_m: FloatArray  # (N, 3) in map
+    position_m: FloatArray  # (N, 3) in the world frame
     quat_wxyz: FloatArray  # (N, 4)
-    position_sigma_m: FloatArray  # (N, 3) marginal 1-sigma, map axes
+    position_sigma_m: FloatArray  # (N, 3) marginal 1-sigma, world axes (NaN if not asked for)
+    frame_id: str = "map"
+    pose_covariance: FloatArray | None = None
+    origin_enu_m: tuple[float, float, float] | None = None
+
+    @property
+    def final_position_m(self) -> tuple[float, float, float]:
+        """The last keyframe's position in the world frame."""
+        x, y, z = (float(v) for v in self.position_m[-1])
+        return (x, y, z)
 
     def records(self) -> list[Odometry]:
         out = []
         for k in range(len(self.t_ns)):
-            cov = np.zeros((6, 6))
-            cov[0, 0], cov[1, 1], cov[2, 2] = self.position_sigma_m[k] ** 2
-            cov[3, 3] = cov[4, 4] = cov[5, 5] = -1.0  # orientation covariance not computed
+            if self.pose_covariance is not None and np.all(np.isfinite(self.pose_covariance[k])):
+                cov = self.pose_covariance[k]
+            else:  # -1 on the diagonal: not computed at this keyframe
+                cov = np.zeros((6, 6))
+                sigma = self.position_sigma_m[k]
+                cov[0, 0], cov[1, 1], cov[2, 2] = np.where(np.isfinite(sigma), sigma**2, -1.0)
+                cov[3, 3] = cov[4, 4] = cov[5, 5] = -1.0  # orientation covariance not computed
             out.append(
                 Odometry(
                     int(self.t_ns[k]),
-                    "map",
+                    self.frame_id,
                     "base_link",
                     tuple(float(v) for v in self.position_m[k]),  # type: ignore[arg-type]
                     tuple(float(v) for v in self.quat_wxyz[k]),  # type: ignore[arg-type]
@@ -107,7 +159,7 @@ def select_keyframes(
     if anchor_t_ns is not None and len(anchor_t_ns):
         gap = _nearest_gap_ns(np.asarray(anchor_t_ns, dtype=np.int64), t_ns)
         anchored = gap <= config.gnss_association_s * 1e9
-    return _keyframes(
+    return select_keyframes_all(
         np.ascontiguousarray(t_ns, dtype=np.int64),
         speed,
         anchored,
@@ -126,42 +178,16 @@ def _nearest_gap_ns(
     return np.minimum(np.abs(sorted_t_ns[lo] - query_ns), np.abs(sorted_t_ns[hi] - query_ns))
 
 
-@njit(cache=True)
-def _keyframes(
-    t_ns: NDArray[np.int64],
-    speed: FloatArray,
-    anchored: NDArray[np.bool_],
-    moving_mps: float,
-    moving_period: int,
-    parked_period: int,
-) -> NDArray[np.intp]:
-    chosen = np.empty(t_ns.shape[0], dtype=np.intp)
-    chosen[0] = 0
-    n = 1
-    last = t_ns[0]
-    for i in range(1, t_ns.shape[0]):
-        period = moving_period if speed[i] > moving_mps else parked_period
-        # 1 % of slack, so that jitter on a fix-aligned stamp does not skip a period
-        due = t_ns[i] - last >= period - period // 100
-        overdue = t_ns[i] - last >= period + period // 2
-        if (due and anchored[i]) or overdue:
-            chosen[n] = i
-            n += 1
-            last = t_ns[i]
-    if chosen[n - 1] != t_ns.shape[0] - 1:
-        chosen[n] = t_ns.shape[0] - 1
-        n += 1
-    return chosen[:n]
-
-
 def fuse_batch(
     gnss: Sequence[GnssFix],
     odom: Sequence[Odometry],
     frame: EnuFrame,
     config: FusionConfig | None = None,
 ) -> FusedTrajectory:
-    """The smoothed trajectory of base_link in `map` at the keyframes."""
-    cfg = config or FusionConfig()
+    """The smoothed trajectory of base_link in `map` at the keyframes. The mission's
+    GNSS comes at 1 Hz and keyframes are anchored on fixes, so by default this keeps
+    keyframes at 1 Hz. (`sensor_set.fuse` is the general entry point.)"""
+    cfg = config or FusionConfig(keyframe_rate_hz=1.0)
     if len(odom) < 2 or len(gnss) < 2:
         raise ValueError("fusion needs at least two odometry messages and two GNSS fixes")
     t, xy, yaw = _odom_arrays(odom)
@@ -181,9 +207,9 @@ def fuse_batch(
     # over hours); headings from odometry turned by the one rotation that best maps its
     # track onto the GNSS track.
     g_at_k = np.column_stack([np.interp(kt, g_t, g_enu[:, c]) for c in range(3)])
-    offset = _yaw_offset(kxy, g_at_k[:, :2])
+    offset = yaw_offset_rad(kxy, g_at_k[:, :2])
     init_xy = g_at_k[:, :2]
-    init_yaw = _initial_yaw(kyaw + offset, g_at_k[:, :2])
+    init_yaw = gnss_corrected_yaw(kyaw + offset, g_at_k[:, :2])
 
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
@@ -259,7 +285,9 @@ def fuse_batch(
     return FusedTrajectory(kt, pos, quat, sigma)
 
 
-def _initial_yaw(odom_yaw: FloatArray, gnss_xy: FloatArray, min_step_m: float = 0.5) -> FloatArray:
+def gnss_corrected_yaw(
+    odom_yaw: FloatArray, gnss_xy: FloatArray, min_step_m: float = 0.5
+) -> FloatArray:
     """Odometry heading with its drift taken out: where the GNSS track moves at least
     `min_step_m` between neighbouring keyframes its course fixes the heading, and the
     correction is interpolated through stops and turns on the spot."""
@@ -272,7 +300,7 @@ def _initial_yaw(odom_yaw: FloatArray, gnss_xy: FloatArray, min_step_m: float = 
     return np.asarray(odom_yaw + np.interp(np.arange(len(odom_yaw)), moving, corr))
 
 
-def _yaw_offset(odom_xy: FloatArray, gnss_xy: FloatArray) -> float:
+def yaw_offset_rad(odom_xy: FloatArray, gnss_xy: FloatArray) -> float:
     """The rotation that best maps odometry displacements onto GNSS displacements
     (2-D Procrustes on the centred tracks)."""
     a = odom_xy - odom_xy.mean(axis=0)

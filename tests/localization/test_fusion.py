@@ -97,7 +97,7 @@ def test_gnss_outlier_is_held_by_the_robust_model() -> None:
 def test_keyframes_at_1hz_moving_and_heartbeat_parked() -> None:
     t_ns, _, odom, _ = _drive(seed=1, park_s=600.0)
     xy = np.array([o.position_m[:2] for o in odom])
-    keys = select_keyframes(t_ns, xy, FusionConfig(), anchor_t_ns=t_ns[::10])
+    keys = select_keyframes(t_ns, xy, FusionConfig(keyframe_rate_hz=1.0), anchor_t_ns=t_ns[::10])
     dt = np.diff(t_ns[keys]) / 1e9
     # 1600 s of which 600 parked: ~1000 moving keyframes plus ~10 heartbeats
     assert 990 <= keys.size <= 1030

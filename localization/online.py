@@ -1,0 +1,231 @@
+"""Online fusion with iSAM2: records go in as they arrive, each keyframe's factors
+(the same `graph.KeyframeGraph` as batch) go into an incremental smoother, and
+`update()` answers with the latest keyframe's pose and marginal covariance.
+
+Keyframes follow batch's rule (`keyframes.keyframes_after`) on the candidate
+stream. A candidate is only decided once records `gnss_association_s` newer have
+arrived, so that a fix stamped just after it can still anchor it, as in batch.
+Records must arrive in time order per stream; only the records since the last
+keyframe are kept.
+
+World frame: ENU at the first GNSS fix when GNSS is fused (origin at the first
+fix), else the first pose's (origin at the first position). `trajectory()`
+returns the smoothed keyframes shifted as batch shifts them, so that the two can
+be compared.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+from sunsync.datasets.geodesy import EnuFrame
+from sunsync.datasets.records import GnssFix, GnssHeading, ImuSample, Odometry, Tilt
+from sunsync.localization.batch import candidates, extract
+from sunsync.localization.fusion import FusedTrajectory, FusionConfig
+from sunsync.localization.graph import B, KeyframeGraph, V, X, pose_covariance_world, quat_wxyz
+from sunsync.localization.keyframes import keyframes_after
+from sunsync.localization.sensor_set import Extrinsic, SensorSet
+from sunsync.localization.streams import (
+    EnuConverter,
+    GnssArrays,
+    Streams,
+    gnss_enu,
+    gnss_frame,
+    gnss_variances,
+    nearest_within,
+)
+
+FloatArray = NDArray[np.float64]
+Record = Odometry | ImuSample | GnssFix | GnssHeading | Tilt
+
+
+@dataclass(frozen=True)
+class OnlineEstimate:
+    """The latest keyframe: pose of base_link in the world and its marginal covariance
+    (6 x 6, ROS order x y z rx ry rz, world axes)."""
+
+    t_ns: int
+    position_m: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]
+    covariance: FloatArray
+    keyframes: int
+    gnss_rejected: int
+
+
+@dataclass
+class _Buffers:
+    odometry: list[Odometry] = field(default_factory=list)
+    imu: list[ImuSample] = field(default_factory=list)
+    gnss: list[GnssFix] = field(default_factory=list)
+    heading: list[GnssHeading] = field(default_factory=list)
+    tilt: list[Tilt] = field(default_factory=list)
+
+
+class OnlineFuser:
+    """iSAM2 over Pose3 keyframes; see the module docstring."""
+
+    def __init__(
+        self,
+        config: FusionConfig = FusionConfig(),  # noqa: B008 - frozen, hence safe to share
+        odometry_use: frozenset[str] = frozenset({"twist"}),
+        imu_use: frozenset[str] = frozenset(),
+        extrinsics: Mapping[str, Extrinsic] | None = None,
+        enu_frame: EnuFrame | None = None,
+    ) -> None:
+        self.cfg = config
+        self.template = SensorSet(
+            odometry_use=odometry_use,
+            imu_use=imu_use,
+            extrinsics=dict(extrinsics or {}),
+            enu_frame=enu_frame,
+        )
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(0.01)
+        params.relinearizeSkip = 1
+        self.isam = gtsam.ISAM2(params)
+        self.buf = _Buffers()
+        self.key_t_ns: list[int] = []
+        self.estimate = gtsam.Values()
+        self.last_cov = np.eye(6)
+        self.latest_ns = -(2**62)
+        self.gnss_rejected = 0
+        self._latest: OnlineEstimate | None = None
+        self._gnss_enu = np.zeros((0, 3))  # ENU of the buffered fixes converted so far
+        self._converter: EnuConverter | None = None
+
+    def add(self, record: Record) -> None:
+        """Buffer one record (Odometry, ImuSample, GnssFix, GnssHeading or Tilt)."""
+        slots: dict[type, list[Any]] = {
+            Odometry: self.buf.odometry,
+            ImuSample: self.buf.imu,
+            GnssFix: self.buf.gnss,
+            GnssHeading: self.buf.heading,
+            Tilt: self.buf.tilt,
+        }
+        slots[type(record)].append(record)
+        self.latest_ns = max(self.latest_ns, record.t_ns)
+        if isinstance(record, GnssFix) and self.template.enu_frame is None:
+            self.template = replace(self.template, enu_frame=gnss_frame([record]))
+
+    def update(self) -> OnlineEstimate | None:
+        """Add every keyframe now decidable; the latest keyframe's estimate (None
+        before the first)."""
+        if self.key_t_ns and not self._maybe_due():
+            return self.latest()
+        streams = self._streams()
+        t, speed, _ = candidates(streams)
+        settled = t[t <= self.latest_ns - int(self.cfg.gnss_association_s * 1e9)]
+        if len(settled) == 0:
+            return self.latest()
+        if not self.key_t_ns:
+            f = KeyframeGraph(streams, self.cfg, settled[:1], 0).first()
+            self._commit(f.graph, f.values, int(settled[0]))
+        last = self.key_t_ns[-1]
+        after = settled > last
+        cand, cand_speed = settled[after], speed[: len(settled)][after]
+        anchored = (
+            nearest_within(streams.gnss.t_ns, cand, int(self.cfg.gnss_association_s * 1e9)) >= 0
+            if len(streams.gnss.t_ns)
+            else np.ones(len(cand), dtype=np.bool_)
+        )
+        chosen = keyframes_after(
+            np.ascontiguousarray(cand),
+            np.ascontiguousarray(cand_speed),
+            anchored,
+            last,
+            self.cfg.moving_speed_mps,
+            int(1e9 / self.cfg.keyframe_rate_hz),
+            int(self.cfg.heartbeat_s * 1e9),
+        )
+        if len(chosen):
+            run = np.concatenate([[last], cand[chosen]]).astype(np.int64)
+            builder = KeyframeGraph(streams, self.cfg, run, len(self.key_t_ns) - 1)
+            for j in range(1, len(run)):
+                f = builder.next(j, self.estimate, self.last_cov)
+                self.gnss_rejected += f.gnss_rejected
+                self._commit(f.graph, f.values, int(run[j]))
+        self._trim()
+        return self.latest()
+
+    def _maybe_due(self) -> bool:
+        """Whether a keyframe could be decided now: the newest settled stamp is at least
+        the shorter period after the last keyframe (cheap; saves rebuilding arrays)."""
+        period = min(1e9 / self.cfg.keyframe_rate_hz, self.cfg.heartbeat_s * 1e9)
+        settled = self.latest_ns - int(self.cfg.gnss_association_s * 1e9)
+        return settled - self.key_t_ns[-1] >= int(period - period / 100)
+
+    def _commit(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, t_ns: int) -> None:
+        """iSAM2 update; only the latest keyframe's variables are read back (the next
+        keyframe's prediction needs no more), so the cost does not grow with the graph."""
+        self.isam.update(graph, values)
+        k = len(self.key_t_ns)
+        self.key_t_ns.append(t_ns)
+        latest = gtsam.Values()
+        latest.insert(X(k), self.isam.calculateEstimatePose3(X(k)))
+        if values.exists(V(k)):
+            latest.insert(V(k), self.isam.calculateEstimateVector(V(k)))
+            latest.insert(B(k), self.isam.calculateEstimateConstantBias(B(k)))
+        self.estimate = latest
+        self.last_cov = self.isam.marginalCovariance(X(k))
+
+    def latest(self) -> OnlineEstimate | None:
+        """The latest keyframe's estimate (None before the first)."""
+        if not self.key_t_ns:
+            return None
+        k = len(self.key_t_ns) - 1
+        if self._latest is None or self._latest.keyframes != k + 1:
+            pose = self.estimate.atPose3(X(k))
+            x, y, z = (float(v) for v in pose.translation())
+            qw, qx, qy, qz = (float(v) for v in quat_wxyz(pose.rotation()))
+            self._latest = OnlineEstimate(
+                self.key_t_ns[-1],
+                (x, y, z),
+                (qw, qx, qy, qz),
+                pose_covariance_world(pose.rotation().matrix(), self.last_cov),
+                k + 1,
+                self.gnss_rejected,
+            )
+        return self._latest
+
+    def trajectory(self) -> FusedTrajectory:
+        """The smoothed keyframes so far, shifted as batch's (origin at the first)."""
+        kt = np.asarray(self.key_t_ns, dtype=np.int64)
+        return extract(
+            self.isam.calculateEstimate(), kt, self._streams(), self.isam.getFactorsUnsafe(), []
+        )
+
+    def _streams(self) -> Streams:
+        """The buffered records as arrays; GNSS fixes are converted to ENU once each."""
+        b = self.buf
+        streams = Streams.of(
+            replace(self.template, odometry=b.odometry, imu=b.imu, heading=b.heading, tilt=b.tilt)
+        )
+        if not b.gnss:
+            return streams
+        frame = self.template.enu_frame or gnss_frame(b.gnss)
+        if self._converter is None or self._converter.frame != frame:
+            self._converter = EnuConverter(frame)
+        new = gnss_enu(b.gnss[len(self._gnss_enu) :], self._converter)
+        self._gnss_enu = np.vstack([self._gnss_enu, new])
+        t = np.array([g.t_ns for g in b.gnss], dtype=np.int64)
+        var = gnss_variances(b.gnss)
+        ok = np.all(np.isfinite(self._gnss_enu), axis=1)
+        return replace(streams, gnss=GnssArrays(t[ok], self._gnss_enu[ok], var[ok], frame))
+
+    def _trim(self) -> None:
+        """Keep, per stream, the last record at or before the last keyframe and all
+        after it (zero-order hold needs the one before)."""
+        last = self.key_t_ns[-1]
+        keep = last - int(self.cfg.gnss_association_s * 1e9) - 1
+        for name in ("odometry", "imu", "gnss", "heading", "tilt"):
+            rec = getattr(self.buf, name)
+            stamps = np.array([r.t_ns for r in rec], dtype=np.int64)
+            i = int(np.searchsorted(stamps, min(keep, last), side="right")) - 1
+            if name == "gnss":
+                self._gnss_enu = self._gnss_enu[max(i, 0) :]
+            setattr(self.buf, name, rec[max(i, 0) :])
