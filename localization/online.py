@@ -31,7 +31,6 @@ from sunsync.localization.graph import B, KeyframeGraph, V, X, pose_covariance_w
 from sunsync.localization.keyframes import keyframes_after
 from sunsync.localization.sensor_set import Extrinsic, SensorSet
 from sunsync.localization.streams import (
-    EnuConverter,
     GnssArrays,
     Streams,
     gnss_enu,
@@ -96,7 +95,7 @@ class OnlineFuser:
         self.gnss_rejected = 0
         self._latest: OnlineEstimate | None = None
         self._gnss_enu = np.zeros((0, 3))  # ENU of the buffered fixes converted so far
-        self._converter: EnuConverter | None = None
+        self._frame: EnuFrame | None = None
 
     def add(self, record: Record) -> None:
         """Buffer one record (Odometry, ImuSample, GnssFix, GnssHeading or Tilt)."""
@@ -208,9 +207,9 @@ class OnlineFuser:
         if not b.gnss:
             return streams
         frame = self.template.enu_frame or gnss_frame(b.gnss)
-        if self._converter is None or self._converter.frame != frame:
-            self._converter = EnuConverter(frame)
-        new = gnss_enu(b.gnss[len(self._gnss_enu) :], self._converter)
+        if self._frame != frame:  # keep the instance that holds the built transformer
+            self._frame = frame
+        new = gnss_enu(b.gnss[len(self._gnss_enu) :], self._frame)
         self._gnss_enu = np.vstack([self._gnss_enu, new])
         t = np.array([g.t_ns for g in b.gnss], dtype=np.int64)
         var = gnss_variances(b.gnss)

@@ -164,26 +164,7 @@ def gnss_frame(gnss: Sequence[GnssFix]) -> EnuFrame:
     return EnuFrame(Body.EARTH, 0.0, 0.0, 0.0)
 
 
-class EnuConverter:
-    """`EnuFrame.to_enu` with its pyproj transformer, origin and rotation built once:
-    EnuFrame rebuilds them on every call (about 1.4 ms), which the online fuser, converting
-    a few fixes per keyframe, cannot afford."""
-
-    def __init__(self, frame: EnuFrame) -> None:
-        self.frame = frame
-        self._transformer = frame._transformer(False)
-        self._origin = frame._origin_cartesian()
-        self._rotation = frame._rotation()
-
-    def to_enu(
-        self, latitude_deg: FloatArray, longitude_deg: FloatArray, altitude_m: FloatArray
-    ) -> FloatArray:
-        x, y, z = self._transformer.transform(longitude_deg, latitude_deg, altitude_m)
-        d = np.stack([x, y, z], axis=-1) - self._origin
-        return np.asarray(d @ self._rotation.T, dtype=np.float64)
-
-
-def gnss_enu(gnss: Sequence[GnssFix], to_enu: EnuFrame | EnuConverter) -> FloatArray:
+def gnss_enu(gnss: Sequence[GnssFix], to_enu: EnuFrame) -> FloatArray:
     """ENU (N, 3) of each fix, in order; NaN for a fix without a position (NaN, or
     NavSatStatus STATUS_NO_FIX = -1)."""
     lla = np.array(
