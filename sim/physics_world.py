@@ -233,10 +233,9 @@ class PhysicsWorld:
 
     # --- laser -------------------------------------------------------------------
 
-    def laser_scan(self) -> LaserScan:
-        """One planar scan from the mast (`rayTestBatch`, rays skip the rover)."""
-        import pybullet as pb
-
+    def laser_rays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The scan's beam angles, its origin in `map` and the beams' unit directions
+        in `map` (N, 3), at the rover's present pose."""
         p = self.laser
         n = round(p.fov_rad / p.resolution_rad) + 1
         angles = -p.fov_rad / 2 + np.arange(n) * p.resolution_rad
@@ -244,6 +243,14 @@ class PhysicsWorld:
         r_laser = r_axle @ Rotation.from_euler("y", p.pitch_down_rad).as_matrix()
         origin = axle_pos + r_axle @ np.asarray(LASER_MOUNT_M)
         dirs = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(n)]) @ r_laser.T
+        return angles, origin, dirs
+
+    def laser_scan(self) -> LaserScan:
+        """One planar scan from the mast (`rayTestBatch`, rays skip the rover)."""
+        import pybullet as pb
+
+        p = self.laser
+        angles, origin, dirs = self.laser_rays()
         start = origin + p.range_min_m * dirs
         end = origin + p.range_max_m * dirs
         hits = pb.rayTestBatch(
