@@ -9,9 +9,13 @@ The world: `synthetic_polar_terrain` (Devon-like relief, 5 m cells) refined by
 window's centre; the Sun is 15 deg high, to the side, as in the polar summer.
 
 Prints the median time of one stereo pair (both images, Sun shading with shadow rays,
-texture, no depth) at 320 x 240 and 640 x 480, and how it scales: with pixels at a
-fixed scene, and with triangles at a fixed resolution (terrain cells 0.6, 0.3, 0.15 m).
-The first render (numba compile of the texture, Embree BVH warm-up) is reported apart.
+texture, no depth) at 320 x 240 and 640 x 480, wall and process CPU, and how it
+scales: with pixels at a fixed scene, and with triangles at a fixed resolution (terrain
+cells 0.6, 0.3, 0.15 m). The first render (numba compile of the texture, Embree BVH
+warm-up) is reported apart. The same pairs rendered with one primary and one shadow
+ray per pixel (`ray_reuse=False`, the reference) are timed in the same run, and the
+two renders compared: pixels whose depth differs by more than 1 mm, and whose grey
+level differs by more than 2 DN.
 """
 
 from __future__ import annotations
@@ -83,14 +87,22 @@ def _sun() -> np.ndarray:
     return np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
 
 
+def _renderer(scene: WorldScene, rig: StereoRig, ray_reuse: bool = True) -> StereoRenderer:
+    return StereoRenderer(
+        scene,
+        rig,
+        ProceduralTexture.seeded(np.random.default_rng(3)),
+        np.random.default_rng(4),
+        ray_reuse=ray_reuse,
+    )
+
+
 def _time_pair(
-    scene: WorldScene, z0: float, w: int, h: int, repeat: int
+    scene: WorldScene, z0: float, w: int, h: int, repeat: int, ray_reuse: bool = True
 ) -> tuple[float, float, float, object]:
     """(first wall ms, median wall ms, median process CPU ms, last frame) of one pair."""
     rig = StereoRig(width_px=w, height_px=h)
-    r = StereoRenderer(
-        scene, rig, ProceduralTexture.seeded(np.random.default_rng(3)), np.random.default_rng(4)
-    )
+    r = _renderer(scene, rig, ray_reuse)
     T = _left_pose(rig, z0)
     t = time.perf_counter()
     frame = r.render(0, T, _sun())
@@ -116,6 +128,20 @@ def _sgbm_check(frame, rig: StereoRig) -> tuple[float, float]:  # type: ignore[n
     usable = np.isfinite(truth) & (np.arange(rig.width_px)[None, :] >= n_disp)
     valid = usable & (disp > 0)
     return float(valid.sum() / usable.sum()), float(np.median(np.abs(disp - truth)[valid]))
+
+
+def _agreement(frame, ref) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """(fraction of seen pixels whose depth differs by > 1 mm, fraction of pixels of
+    both images whose grey level differs by > 2 DN) between two renders of one pair."""
+    d, d_ref = frame.depth.pixels, ref.depth.pixels
+    seen = np.isfinite(d_ref)
+    depth_off = np.isfinite(d) != seen
+    depth_off[seen] |= np.abs(d[seen] - d_ref[seen]) > 1e-3
+    dn = [
+        np.abs(a.pixels.astype(int) - b.pixels.astype(int))
+        for a, b in ((frame.left, ref.left), (frame.right, ref.right))
+    ]
+    return float(depth_off.mean()), float(np.mean(np.concatenate(dn) > 2))
 
 
 def _figure(frame, depth, out: Path) -> None:  # type: ignore[no-untyped-def]
@@ -164,11 +190,12 @@ def main() -> None:
         _, wall_ms, cpu_ms, _ = _time_pair(sc, z, 320, 240, args.repeat)
         by_triangles.append((sc.n_triangles, wall_ms, cpu_ms))
     by_triangles.append((scene.n_triangles, qvga_ms, qvga_cpu_ms))
+    _, ref_qvga_ms, ref_qvga_cpu_ms, _ = _time_pair(scene, z0, 320, 240, args.repeat, False)
+    _, ref_vga_ms, ref_vga_cpu_ms, _ = _time_pair(scene, z0, 640, 480, args.repeat, False)
     rig = StereoRig()
-    r = StereoRenderer(
-        scene, rig, ProceduralTexture.seeded(np.random.default_rng(3)), np.random.default_rng(4)
-    )
-    full = r.render(0, _left_pose(rig, z0), _sun(), with_depth=True)
+    full = _renderer(scene, rig).render(0, _left_pose(rig, z0), _sun(), with_depth=True)
+    ref = _renderer(scene, rig, False).render(0, _left_pose(rig, z0), _sun(), with_depth=True)
+    depth_off, dn_off = _agreement(full, ref)
     sgbm_valid, sgbm_err_px = _sgbm_check(full, rig)
     if args.out is not None:
         _figure(full, full.depth.pixels if full.depth else None, args.out)
@@ -177,6 +204,12 @@ def main() -> None:
         "stereo_render_ms_vga": vga_ms,
         "stereo_render_cpu_ms": qvga_cpu_ms,
         "stereo_render_cpu_ms_vga": vga_cpu_ms,
+        "reference_render_ms": ref_qvga_ms,
+        "reference_render_ms_vga": ref_vga_ms,
+        "reference_render_cpu_ms": ref_qvga_cpu_ms,
+        "reference_render_cpu_ms_vga": ref_vga_cpu_ms,
+        "depth_off_1mm_fraction_vga": depth_off,
+        "grey_off_2dn_fraction_vga": dn_off,
         "load_average_1min": os.getloadavg()[0],
         "first_render_ms": first_qvga,
         "first_render_ms_vga": first_vga,
@@ -199,9 +232,23 @@ def main() -> None:
         f"built in {build_s:.2f} s"
     )
     print(f"load average (1 min) {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    print(f"{'resolution':>12} {'pair ms (median)':>17} {'CPU ms':>8} {'first ms':>9}")
-    print(f"{'320 x 240':>12} {qvga_ms:17.1f} {qvga_cpu_ms:8.1f} {first_qvga:9.1f}")
-    print(f"{'640 x 480':>12} {vga_ms:17.1f} {vga_cpu_ms:8.1f} {first_vga:9.1f}")
+    print(
+        f"{'resolution':>12} {'pair ms (median)':>17} {'CPU ms':>8} {'first ms':>9} "
+        f"{'reference ms':>13} {'CPU ms':>8} {'CPU ratio':>10}"
+    )
+    for name, ms, cpu, first, r_ms, r_cpu in (
+        ("320 x 240", qvga_ms, qvga_cpu_ms, first_qvga, ref_qvga_ms, ref_qvga_cpu_ms),
+        ("640 x 480", vga_ms, vga_cpu_ms, first_vga, ref_vga_ms, ref_vga_cpu_ms),
+    ):
+        print(
+            f"{name:>12} {ms:17.1f} {cpu:8.1f} {first:9.1f} {r_ms:13.1f} {r_cpu:8.1f} "
+            f"{r_cpu / cpu:9.2f}x"
+        )
+    print(
+        f"reference: one primary and one shadow ray per pixel; against it, 640 x 480: "
+        f"{100 * depth_off:.3f} % of pixels off by > 1 mm in depth, {100 * dn_off:.3f} % "
+        f"by > 2 DN"
+    )
     print(f"pixels x4 -> time x{vga_ms / qvga_ms:.2f}")
     print(f"{'triangles':>12} {'pair ms at 320 x 240':>21} {'CPU ms':>8}")
     for n, ms, cpu in sorted(by_triangles):

@@ -1,9 +1,10 @@
 """Per-patch plane fits of a point cloud on a grid, all patches at once (section 2.9.1).
 
-Every point adds its moments (n, x, y, z, xx, xy, yy, xz, yz, zz) to its cell with
-np.bincount; a patch is the k x k cells centred on a cell, so its moments are box sums
-of the cell moments (an integral image). The least-squares plane z = a x + b y + c of
-a patch follows in closed form from its centred moments, and with it:
+Every point adds its moments (n, x, y, z, xx, xy, yy, xz, yz, zz) to its cell in one
+pass (numba, the sums np.bincount would give); a patch is the k x k cells centred on a
+cell, so its moments are box sums of the cell moments (an integral image). The
+least-squares plane z = a x + b y + c of a patch follows in closed form from its
+centred moments, and with it:
 
 - slope: the steepest pitch or roll a vehicle on the plane could meet, atan |grad z|
   (with the heading free, both are bounded by the plane's tilt);
@@ -23,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from scipy.ndimage import maximum_filter
 
@@ -42,21 +44,80 @@ class PatchMetrics:
     height_m: FloatArray
 
 
+@njit(cache=True)
+def _cell_index(local_xyz_m: FloatArray, rows: int, cols: int, cell_m: float) -> NDArray[np.int64]:
+    """Flat cell index of each point, -1 outside the grid."""
+    out = np.empty(local_xyz_m.shape[0], dtype=np.int64)
+    for i in range(local_xyz_m.shape[0]):
+        ci = np.floor(local_xyz_m[i, 0] / cell_m)
+        ri = np.floor(local_xyz_m[i, 1] / cell_m)
+        inside = ci >= 0 and ci < cols and ri >= 0 and ri < rows
+        out[i] = int(ri) * cols + int(ci) if inside else -1
+    return out
+
+
+@njit(cache=True)
+def _moments(local_xyz_m: FloatArray, idx: NDArray[np.int64], size: int) -> FloatArray:
+    """(10, size) sums n, x, y, z, xx, xy, yy, xz, yz, zz of the points per cell, in
+    point order (as np.bincount adds them)."""
+    m = np.zeros((10, size))
+    for i in range(idx.shape[0]):
+        k = idx[i]
+        if k < 0:
+            continue
+        x, y, z = local_xyz_m[i, 0], local_xyz_m[i, 1], local_xyz_m[i, 2]
+        m[0, k] += 1.0
+        m[1, k] += x
+        m[2, k] += y
+        m[3, k] += z
+        m[4, k] += x * x
+        m[5, k] += x * y
+        m[6, k] += y * y
+        m[7, k] += x * z
+        m[8, k] += y * z
+        m[9, k] += z * z
+    return m
+
+
 def cell_moments(local_xyz_m: FloatArray, shape: tuple[int, int], cell_m: float) -> FloatArray:
     """(10, rows, cols) sums n, x, y, z, xx, xy, yy, xz, yz, zz of the points per
     cell; points outside the grid are dropped."""
     rows, cols = shape
-    x, y, z = local_xyz_m[:, 0], local_xyz_m[:, 1], local_xyz_m[:, 2]
-    ci = np.floor(x / cell_m).astype(np.int64)
-    ri = np.floor(y / cell_m).astype(np.int64)
-    inside = (ci >= 0) & (ci < cols) & (ri >= 0) & (ri < rows)
-    idx = ri[inside] * cols + ci[inside]
-    x, y, z = x[inside], y[inside], z[inside]
-    weights = (None, x, y, z, x * x, x * y, y * y, x * z, y * z, z * z)
-    size = rows * cols
-    return np.stack(
-        [np.bincount(idx, weights=w, minlength=size).astype(np.float64) for w in weights]
-    ).reshape(10, rows, cols)
+    pts = np.ascontiguousarray(local_xyz_m, dtype=np.float64)
+    idx = _cell_index(pts, rows, cols, cell_m)
+    return _moments(pts, idx, rows * cols).reshape(10, rows, cols)
+
+
+@njit(cache=True)
+def _clip_mask(
+    z: FloatArray,
+    idx: NDArray[np.int64],
+    size: int,
+    clip_sigma: float,
+    floor_m: float,
+    min_cell_points: int,
+) -> NDArray[np.bool_]:
+    """Which points (inside the grid) survive one pass of per-cell sigma clipping."""
+    n = np.zeros(size)
+    s1 = np.zeros(size)
+    s2 = np.zeros(size)
+    for i in range(idx.shape[0]):
+        k = idx[i]
+        if k >= 0:
+            n[k] += 1.0
+            s1[k] += z[i]
+            s2[k] += z[i] * z[i]
+    keep = np.zeros(idx.shape[0], dtype=np.bool_)
+    for i in range(idx.shape[0]):
+        k = idx[i]
+        if k < 0:
+            continue
+        nn = max(n[k], 1.0)
+        mean = s1[k] / nn
+        var = max(s2[k] / nn - mean**2, 0.0)
+        tol = clip_sigma * max(np.sqrt(var), floor_m)
+        keep[i] = n[k] < min_cell_points or abs(z[i] - mean) <= tol
+    return keep
 
 
 def clipped_points(
@@ -72,28 +133,52 @@ def clipped_points(
     clipping, which drops sparse stereo mismatches floating above (or sunk below) the
     surface before the fits; cells with fewer than `min_cell_points` keep all."""
     rows, cols = shape
-    ci = np.floor(local_xyz_m[:, 0] / cell_m).astype(np.int64)
-    ri = np.floor(local_xyz_m[:, 1] / cell_m).astype(np.int64)
-    inside = (ci >= 0) & (ci < cols) & (ri >= 0) & (ri < rows)
-    pts = local_xyz_m[inside]
-    idx = ri[inside] * cols + ci[inside]
-    z = pts[:, 2]
-    n = np.bincount(idx, minlength=rows * cols).astype(np.float64)
-    nn = np.maximum(n, 1.0)
-    mean = np.bincount(idx, weights=z, minlength=rows * cols) / nn
-    var = np.maximum(np.bincount(idx, weights=z * z, minlength=rows * cols) / nn - mean**2, 0.0)
-    tol = clip_sigma * np.maximum(np.sqrt(var), floor_m)
-    keep = (n[idx] < min_cell_points) | (np.abs(z - mean[idx]) <= tol[idx])
+    pts = np.ascontiguousarray(local_xyz_m, dtype=np.float64)
+    idx = _cell_index(pts, rows, cols, cell_m)
+    keep = _clip_mask(
+        np.ascontiguousarray(pts[:, 2]),
+        idx,
+        rows * cols,
+        clip_sigma,
+        floor_m,
+        min_cell_points,
+    )
     return pts[keep]
+
+
+@njit(cache=True)
+def _box_sum_3d(a: FloatArray, k: int) -> FloatArray:
+    """`box_sum` of a (C, R, W): per channel the integral image of the zero-padded grid
+    (row prefix sums, then down the rows, the order np.cumsum adds in), then the
+    window's four corners."""
+    n_ch, rows, cols = a.shape
+    h = k // 2
+    s = np.zeros((rows + k, cols + k))
+    out = np.empty((n_ch, rows, cols))
+    for ch in range(n_ch):
+        s[:, :] = 0.0
+        for i in range(rows):
+            acc = 0.0
+            for j in range(cols + k):
+                jj = j - h - 1
+                if 0 <= jj < cols:
+                    acc += a[ch, i, jj]
+                s[i + h + 1, j] = acc
+        for i in range(h + 2, rows + k):
+            for j in range(cols + k):
+                s[i, j] += s[i - 1, j]
+        for i in range(rows):
+            for j in range(cols):
+                out[ch, i, j] = s[i + k, j + k] - s[i, j + k] - s[i + k, j] + s[i, j]
+    return out
 
 
 def box_sum(a: FloatArray, k: int) -> FloatArray:
     """Sum over the k x k window (k odd) centred on each cell of the last two axes,
     zero outside the grid."""
-    h = k // 2
-    pad = [(0, 0)] * (a.ndim - 2) + [(h + 1, h), (h + 1, h)]
-    s = np.pad(a, pad).cumsum(axis=-1).cumsum(axis=-2)
-    return s[..., k:, k:] - s[..., :-k, k:] - s[..., k:, :-k] + s[..., :-k, :-k]
+    arr = np.ascontiguousarray(a, dtype=np.float64)
+    flat = arr.reshape(-1, *arr.shape[-2:])
+    return _box_sum_3d(flat, k).reshape(arr.shape)
 
 
 def patch_metrics(

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import open3d as o3d
+from numba import njit
 from numpy.typing import NDArray
 from sunsync.datasets.errors import PerceptionConfigError, StereoConfigError
 from sunsync.datasets.records import CameraInfo, Image, ImageEncoding
@@ -207,44 +208,127 @@ class DisparityMatcher:
         return disp
 
 
+@njit(cache=True)
+def _reproject(
+    disparity_px: NDArray[np.float32],
+    stride_px: int,
+    focal_px: float,
+    focal_y_px: float,
+    cx_px: float,
+    cy_px: float,
+    baseline_m: float,
+    doffs_px: float,
+) -> tuple[FloatArray, NDArray[np.intp]]:
+    """`points_from_disparity` in one pass: row-major over the strided valid pixels."""
+    h, w = disparity_px.shape
+    out = np.empty((((h + stride_px - 1) // stride_px) * ((w + stride_px - 1) // stride_px), 3))
+    index = np.empty(out.shape[0], dtype=np.intp)
+    m = 0
+    for r in range(0, h, stride_px):
+        for c in range(0, w, stride_px):
+            d = float(disparity_px[r, c])
+            if not np.isfinite(d):
+                continue
+            den = d + doffs_px
+            z = focal_px * baseline_m / den if den > 0 else np.inf
+            out[m, 0] = (c - cx_px) * z / focal_px
+            out[m, 1] = (r - cy_px) * z / focal_y_px
+            out[m, 2] = z
+            index[m] = r * w + c
+            m += 1
+    return out[:m], index[:m]
+
+
 def points_from_disparity(
     disparity_px: np.ndarray, rig: StereoRig, stride_px: int = 1
 ) -> tuple[FloatArray, NDArray[np.intp]]:
     """3-D points (N, 3) in the rectified left optical frame (z forward, x right, y
     down) of the valid pixels (every `stride_px`-th row and column), and their flat
     pixel indices."""
-    d = disparity_px[::stride_px, ::stride_px]
-    rows, cols = np.nonzero(np.isfinite(d))
-    rows, cols = rows * stride_px, cols * stride_px
-    z = rig.range_m(disparity_px[rows, cols].astype(np.float64))
-    x = (cols - rig.cx_px) * z / rig.focal_px
-    y = (rows - rig.cy_px) * z / rig.focal_y_px
-    return np.column_stack([x, y, z]), rows * disparity_px.shape[1] + cols
+    return _reproject(
+        np.ascontiguousarray(disparity_px, dtype=np.float32),
+        stride_px,
+        rig.focal_px,
+        rig.focal_y_px,
+        rig.cx_px,
+        rig.cy_px,
+        rig.baseline_m,
+        rig.doffs_px,
+    )
+
+
+@njit(cache=True)
+def _rigid(points_m: FloatArray, rot: FloatArray, t_m: FloatArray) -> FloatArray:
+    """rot p + t for each point (N, 3): one pass, no (N, 3) temporaries."""
+    out = np.empty_like(points_m)
+    for i in range(points_m.shape[0]):
+        x, y, z = points_m[i, 0], points_m[i, 1], points_m[i, 2]
+        for a in range(3):
+            out[i, a] = rot[a, 0] * x + rot[a, 1] * y + rot[a, 2] * z + t_m[a]
+    return out
 
 
 def to_map(points_rect_m: FloatArray, T_map_camera: FloatArray, rig: StereoRig) -> FloatArray:
     """Points from the rectified left frame into `map`, by the left camera's
     (unrectified) optical-frame pose `T_map_camera` (4 x 4)."""
-    rot = T_map_camera[:3, :3] @ rig.rect_from_camera.T
-    return points_rect_m @ rot.T + T_map_camera[:3, 3]
+    T = np.asarray(T_map_camera, dtype=np.float64)
+    rot = T[:3, :3] @ rig.rect_from_camera.T
+    pts = np.ascontiguousarray(points_rect_m, dtype=np.float64).reshape(-1, 3)
+    return _rigid(pts, np.ascontiguousarray(rot), np.ascontiguousarray(T[:3, 3]))
+
+
+@njit(cache=True)
+def _voxel_sums(
+    points_m: FloatArray, voxel_m: float
+) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.int64]]:
+    """Per occupied voxel (keys floor(p / voxel) packed into one int64): its key, the
+    sum of its points and their count, in first-seen order (open-addressing hash)."""
+    n = points_m.shape[0]
+    cells = np.empty((n, 3), dtype=np.int64)
+    lo = np.full(3, np.iinfo(np.int64).max)
+    hi = np.full(3, np.iinfo(np.int64).min)
+    for i in range(n):
+        for a in range(3):
+            k = int(np.floor(points_m[i, a] / voxel_m))
+            cells[i, a] = k
+            lo[a], hi[a] = min(lo[a], k), max(hi[a], k)
+    span1, span2 = hi[1] - lo[1] + 1, hi[2] - lo[2] + 1
+    cap = 16
+    while cap < 2 * n:
+        cap *= 2
+    slot_of = np.full(cap, -1, dtype=np.int64)
+    keys = np.empty(n, dtype=np.int64)
+    sums = np.zeros((n, 3))
+    counts = np.zeros(n, dtype=np.int64)
+    m, last_key, u = 0, -1, -1
+    for i in range(n):
+        key = ((cells[i, 0] - lo[0]) * span1 + cells[i, 1] - lo[1]) * span2 + cells[i, 2] - lo[2]
+        if key != last_key:  # neighbouring pixels often share a voxel: skip the lookup
+            h = ((key * 2654435761) ^ (key >> 15)) & (cap - 1)
+            while slot_of[h] >= 0 and keys[slot_of[h]] != key:
+                h = (h + 1) & (cap - 1)
+            if slot_of[h] < 0:
+                slot_of[h] = m
+                keys[m] = key
+                m += 1
+            u, last_key = slot_of[h], key
+        sums[u, 0] += points_m[i, 0]
+        sums[u, 1] += points_m[i, 1]
+        sums[u, 2] += points_m[i, 2]
+        counts[u] += 1
+    return keys[:m], sums[:m], counts[:m]
 
 
 def voxel_means(points_m: FloatArray, voxel_m: float) -> FloatArray:
-    """One point per occupied voxel (keys floor(p / voxel)), the mean of its points:
-    what Open3D's `voxel_down_sample` returns (checked in the tests), by one sort
-    instead of its hash map (several times faster here on one core)."""
+    """One point per occupied voxel (keys floor(p / voxel)), the mean of its points,
+    ordered by voxel key: what Open3D's `voxel_down_sample` returns (checked in the
+    tests), by one hash pass (numba) instead of its hash map (several times faster
+    here on one core)."""
     if len(points_m) == 0:
         return np.zeros((0, 3))
-    k = np.floor(points_m / voxel_m).astype(np.int64)
-    k -= k.min(axis=0)
-    span = k.max(axis=0) + 1
-    key = (k[:, 0] * span[1] + k[:, 1]) * span[2] + k[:, 2]
-    order = np.argsort(key)
-    sorted_key = key[order]
-    starts = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
-    sums = np.add.reduceat(points_m[order], starts, axis=0)
-    counts = np.diff(np.r_[starts, len(key)])
-    return np.asarray(sums / counts[:, None], dtype=np.float64)
+    keys, sums, counts = _voxel_sums(np.ascontiguousarray(points_m, dtype=np.float64), voxel_m)
+    order = np.argsort(keys)
+    return np.asarray(sums[order] / counts[order, None], dtype=np.float64)
 
 
 def voxel_cloud(points_m: FloatArray, voxel_m: float) -> o3d.t.geometry.PointCloud:

@@ -15,9 +15,12 @@ within `blinding_margin_rad` of it) and is not hidden by terrain, a bloom around
 image saturates the frame and the frame is flagged blinded: section 3's "stereo camera
 blinding from the Sun directly ahead" on Devon Island.
 
-Render time scales with pixels (one primary ray each, a shadow ray for each sunlit
-hit, texture per hit) and only logarithmically with triangles (Embree's BVH);
-`benchmarks/render_stereo.py` measures it.
+Rays are cast for every 4th pixel (rows and columns) of both cameras, in one batch,
+and the pixels between take their neighbours' triangles and shadows where those agree,
+level by level (`sim.ray_reuse`: depth stays the exact ray-triangle parameter; about a
+third of the rays). Render time scales with pixels (rays, texture per hit) and only
+logarithmically with triangles (Embree's BVH); `benchmarks/render_stereo.py` measures
+it against one primary and one shadow ray per pixel (`ray_reuse=False`).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 from sunsync.datasets.errors import SensorConfigError
 from sunsync.datasets.records import CameraInfo, Image, ImageEncoding, TransformStamped
+from sunsync.sim import ray_reuse as reuse
 from sunsync.sim.raycast import SHADOW_OFFSET_M, TERRAIN_GEOMETRY_ID, WorldScene
 from sunsync.sim.texture import ProceduralTexture, fbm_at
 
@@ -196,6 +200,7 @@ def _surface(
     origin_m: FloatArray,
     sun: FloatArray,
     perm: NDArray[np.int64],
+    lattice: FloatArray,
     inv_wavelength: FloatArray,
     weight: FloatArray,
     albedo_low: float,
@@ -203,17 +208,15 @@ def _surface(
     rock_scale: float,
     pixel_rad: float,
     shadow_rays: NDArray[np.float32],
-    shadow_index: NDArray[np.int64],
-) -> tuple[FloatArray, FloatArray, int]:
+) -> tuple[FloatArray, FloatArray]:
     """Per ray: albedo at the hit (NaN on a miss; texture band-limited to the pixel's
     footprint, range x `pixel_rad`) and the cosine of the Sun on the hit normal turned
-    toward the camera (0 when it faces away). For every hit facing the Sun, writes a
-    shadow ray (from just off the surface toward it) into the first rows of
-    `shadow_rays` and its ray's index into `shadow_index`; returns how many."""
+    toward the camera (0 when it faces away). For every hit facing the Sun, writes its
+    shadow ray (from just off the surface toward it) into the ray's row of
+    `shadow_rays`."""
     n = t.shape[0]
     albedo = np.full(n, np.nan)
     cos_sun = np.zeros(n)
-    m = 0
     for k in range(n):
         if not np.isfinite(t[k]):
             continue
@@ -232,6 +235,7 @@ def _surface(
             py + origin_m[1],
             pz + origin_m[2],
             perm,
+            lattice,
             inv_wavelength,
             weight,
             footprint,
@@ -241,15 +245,13 @@ def _surface(
         c = nx * sun[0] + ny * sun[1] + nz * sun[2]
         if c > 0.0:
             cos_sun[k] = c
-            shadow_rays[m, 0] = px + SHADOW_OFFSET_M * nx
-            shadow_rays[m, 1] = py + SHADOW_OFFSET_M * ny
-            shadow_rays[m, 2] = pz + SHADOW_OFFSET_M * nz
-            shadow_rays[m, 3] = sun[0]
-            shadow_rays[m, 4] = sun[1]
-            shadow_rays[m, 5] = sun[2]
-            shadow_index[m] = k
-            m += 1
-    return albedo, cos_sun, m
+            shadow_rays[k, 0] = px + SHADOW_OFFSET_M * nx
+            shadow_rays[k, 1] = py + SHADOW_OFFSET_M * ny
+            shadow_rays[k, 2] = pz + SHADOW_OFFSET_M * nz
+            shadow_rays[k, 3] = sun[0]
+            shadow_rays[k, 4] = sun[1]
+            shadow_rays[k, 5] = sun[2]
+    return albedo, cos_sun
 
 
 @njit(cache=True)
@@ -296,7 +298,11 @@ def _expose(
 
 class StereoRenderer:
     """Renders the pair over one tile's scene; build it once per tile and call
-    `render` per frame (ray directions and buffers are allocated once)."""
+    `render` per frame (ray directions and buffers are allocated once).
+
+    `ray_reuse` (default) casts the rays of a coarse grid of pixels and fills the rest
+    from them where they agree (`sim.ray_reuse`, about 3x fewer rays); False casts one
+    primary and one shadow ray per pixel (the reference)."""
 
     def __init__(
         self,
@@ -304,11 +310,13 @@ class StereoRenderer:
         rig: StereoRig,
         texture: ProceduralTexture,
         rng: np.random.Generator,
+        ray_reuse: bool = True,
     ) -> None:
         self.scene = scene
         self.rig = rig
         self.texture = texture
         self.rng = rng
+        self.ray_reuse = ray_reuse
         cx, cy = rig.principal_point_px
         u, v = np.meshgrid(np.arange(rig.width_px), np.arange(rig.height_px), indexing="xy")
         f = rig.fx_px
@@ -318,8 +326,27 @@ class StereoRenderer:
         self._uv = np.stack([u, v], axis=-1).astype(np.float64)
         n = rig.width_px * rig.height_px
         self._rays = np.empty((2, n, 6), dtype=np.float32)  # left then right
-        self._shadow = np.empty((2 * n, 6), dtype=np.float32)
-        self._shadow_index = np.empty(2 * n, dtype=np.int64)
+        self._shadow = np.empty((2 * n, 6), dtype=np.float32)  # per pixel, if facing
+        self._batch = np.empty((2 * n, 6), dtype=np.float32)  # rays gathered for a cast
+        self._index = np.empty(2 * n, dtype=np.int64)
+        # ray reuse, per level (every pixel, every 2nd, 4th, ...): rays and hits
+        self._levels: list[tuple[np.ndarray, ...]] = []
+        h, w = rig.height_px, rig.width_px
+        for level in range(reuse.LEVELS + 1 if ray_reuse else 0):
+            shape = (2, h, w)
+            self._levels.append(
+                (
+                    self._rays.reshape(*shape, 6)
+                    if level == 0
+                    else np.empty((*shape, 6), np.float32),
+                    np.empty(shape, np.float32),  # t
+                    np.empty((*shape, 3), np.float32),  # normals
+                    np.empty(shape, np.uint32),  # geometry ids
+                    np.empty(shape, np.uint32),  # triangle within the geometry
+                )
+            )
+            h, w = (h + 1) // 2, (w + 1) // 2
+        self._mesh = reuse.combined_mesh(scene.local_meshes) if ray_reuse else None
         self._T_mast_left = T_mast_cameras(rig)[0]
         self._half_vfov = float(np.arctan((rig.height_px / 2.0) / f))
 
@@ -345,9 +372,12 @@ class StereoRenderer:
             self._dirs_cam, R, np.stack([local, local + R[:, 0] * rig.baseline_m]), self._rays
         )
         rays = self._rays.reshape(-1, 6)
-        t, normals, ids = self.scene.cast_local(rays)
+        if self.ray_reuse:
+            t, normals, ids = self._primary_reused()
+        else:
+            t, normals, ids = self.scene.cast_local(rays)
         tex = self.texture
-        albedo, cos_sun, n_shadow = _surface(
+        albedo, cos_sun = _surface(
             t,
             normals,
             ids,
@@ -355,6 +385,7 @@ class StereoRenderer:
             self.scene.origin_m,
             sun if sun[2] > 0.0 else np.zeros(3),
             tex.perm,
+            tex.lattice,
             tex.inv_wavelength,
             tex.weight,
             tex.low,
@@ -362,10 +393,12 @@ class StereoRenderer:
             rig.rock_albedo_scale,
             1.0 / rig.fx_px,
             self._shadow,
-            self._shadow_index,
         )
-        facing = self._shadow_index[:n_shadow]
-        cos_sun[facing] *= ~self.scene.occluded_local(self._shadow[:n_shadow])
+        if self.ray_reuse:
+            self._shadows_reused(cos_sun)
+        else:
+            facing = np.flatnonzero(cos_sun > 0.0)
+            cos_sun[facing[self.scene.occluded_local(self._shadow[facing])]] = 0.0
         # auto-exposure: level ground of albedo 1 reads exposure_dn under a Sun 30 deg
         # high or higher; under a lower Sun the ground darkens (slopes facing it do not)
         level = rig.ambient + (1.0 - rig.ambient) * max(float(sun[2]), 0.5)
@@ -387,6 +420,102 @@ class StereoRenderer:
             depth,
             natural or force_blinded,
         )
+
+    def _cast_listed(self, rays: NDArray[np.float32], n: int) -> NDArray[np.int64]:
+        """Gathers rays[self._index[:n]] into the batch buffer; returns those indices."""
+        reuse.gather_rays(rays, self._index, n, self._batch)
+        return self._index[:n]
+
+    def _primary_reused(
+        self,
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.uint32]]:
+        """Primary hits of every pixel of both cameras (flat t, normals, ids): rays cast
+        on the coarsest level, each finer level filled from the one above and cast
+        where it cannot be (`sim.ray_reuse`)."""
+        assert self._mesh is not None
+        vertices, triangles, obstacle_offset = self._mesh
+        for fine, coarse in zip(self._levels[:-1], self._levels[1:], strict=True):
+            reuse.coarse_rays(fine[0], coarse[0])
+        rays, *above = self._levels[-1]
+        self._scatter_cast(rays.reshape(-1, 6), above, None)
+        for rays, *hits in reversed(self._levels[:-1]):
+            t_c, n_c, g_c, p_c = above
+            t, normals, ids, prims = hits
+            m = reuse.fill_primary(
+                rays,
+                t_c,
+                n_c,
+                g_c,
+                p_c,
+                vertices,
+                triangles,
+                obstacle_offset,
+                t,
+                normals,
+                ids,
+                prims,
+                self._index,
+            )
+            if m:
+                index = self._cast_listed(rays.reshape(-1, 6), m)
+                self._scatter_cast(self._batch[:m], hits, index)
+            above = hits
+        t, normals, ids, _ = above
+        return t.reshape(-1), normals.reshape(-1, 3), ids.reshape(-1)
+
+    def _scatter_cast(
+        self,
+        rays: NDArray[np.float32],
+        hits: list[np.ndarray],
+        index: NDArray[np.int64] | None,
+    ) -> None:
+        """Casts rays (N, 6) and writes t, normal, geometry and triangle ids into the
+        level's hit images `hits`, at the flat pixels `index` (None: all, in order)."""
+        answers = self.scene.cast_local_triangles(rays)
+        for out, answer in zip(hits, answers, strict=True):
+            flat = out.reshape(-1, *out.shape[3:])
+            if index is None:
+                flat[:] = answer
+            else:
+                flat[index] = answer
+
+    def _shadows_reused(self, cos_sun: FloatArray) -> None:
+        """Zeroes cos_sun (flat, both cameras) where the hit is in shadow: shadow rays
+        on the coarsest level, then each finer level filled from the one above and cast
+        where it cannot be (`sim.ray_reuse`)."""
+        image = cos_sun.reshape(2, self.rig.height_px, self.rig.width_px)
+        t = self._levels[0][1]
+        facing = image > 0.0
+        step = 2**reuse.LEVELS
+        top = facing[:, ::step, ::step]
+        shadowed = self._cast_shadows(cos_sun, np.flatnonzero(top), top.shape, step)
+        lit = np.full(top.shape, -1, dtype=np.int8)
+        lit[top] = ~shadowed
+        while step > 1:
+            step //= 2
+            sub = image[:, ::step, ::step]  # a view: fill_shadows writes through
+            m = reuse.fill_shadows(sub, lit, t[:, ::step, ::step], self._index)
+            self._cast_shadows(cos_sun, self._index[:m].copy(), sub.shape, step)
+            if step > 1:
+                lit = np.where(facing[:, ::step, ::step], sub > 0.0, -1).astype(np.int8)
+
+    def _cast_shadows(
+        self,
+        cos_sun: FloatArray,
+        index: NDArray[np.int64],
+        shape: tuple[int, ...],
+        step: int,
+    ) -> NDArray[np.bool_]:
+        """Shadow rays of the pixels `index` (flat in `shape`, the (2, h, w) grid of
+        every `step`-th pixel); zeroes cos_sun (flat, full size) where they are
+        occluded and returns which are."""
+        k, r, c = np.unravel_index(index, shape)
+        w = self.rig.width_px
+        self._index[: len(index)] = (k * self.rig.height_px + r * step) * w + c * step
+        full = self._cast_listed(self._shadow, len(index))
+        shadowed = self.scene.occluded_local(self._batch[: len(index)])
+        cos_sun[full[shadowed]] = 0.0
+        return shadowed
 
     def records(
         self,

@@ -124,11 +124,13 @@ class WorldScene:
         if obstacles:
             meshes.append(merge_meshes(obstacles))
         self.n_triangles = sum(len(t) for _, t in meshes)
+        # per geometry id: (vertices (K, 3) float32 local, triangles (M, 3) int64), what
+        # Embree holds, for renderers that intersect a known triangle themselves
+        self.local_meshes: list[tuple[NDArray[np.float32], NDArray[np.int64]]] = []
         for vertices, triangles in meshes:
-            self._scene.add_triangles(
-                _tensor((vertices - self.origin_m).astype(np.float32)),
-                _tensor(triangles.astype(np.uint32)),
-            )
+            local = (vertices - self.origin_m).astype(np.float32)
+            self.local_meshes.append((local, triangles.astype(np.int64)))
+            self._scene.add_triangles(_tensor(local), _tensor(triangles.astype(np.uint32)))
 
     @classmethod
     def build(cls, dem: Dem, obstacles: list[Mesh] | None = None) -> WorldScene:
@@ -189,6 +191,19 @@ class WorldScene:
             ans["t_hit"].numpy(),
             ans["primitive_normals"].numpy(),
             ans["geometry_ids"].numpy(),
+        )
+
+    def cast_local_triangles(
+        self, rays: NDArray[np.float32]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.uint32], NDArray[np.uint32]]:
+        """`cast_local` plus the hit triangle's index within its geometry
+        (`local_meshes[geometry_id][1]`; undefined on a miss)."""
+        ans = self._scene.cast_rays(_tensor(rays, copy=False))
+        return (
+            ans["t_hit"].numpy(),
+            ans["primitive_normals"].numpy(),
+            ans["geometry_ids"].numpy(),
+            ans["primitive_ids"].numpy(),
         )
 
     def occluded_local(self, rays: NDArray[np.float32]) -> NDArray[np.bool_]:

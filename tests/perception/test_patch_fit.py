@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sunsync.perception.patch_fit import box_sum, patch_metrics
+from sunsync.perception.patch_fit import box_sum, clipped_points, patch_metrics
 
 CELL_M = 0.25
 
@@ -93,3 +93,28 @@ def test_patch_slope_agrees_with_horn_on_a_smooth_dem() -> None:
     # both are 3 x 3 stencils of a surface with curvature ~0.03 /m: well under 0.1 deg apart
     diff = np.degrees(np.abs(fit.slope_rad[inner] - horn[inner]))
     assert diff.max() < 0.1
+
+
+def test_sigma_clipping_against_a_per_cell_loop() -> None:
+    rng = np.random.default_rng(11)
+    shape = (4, 5)
+    n = 400
+    x = rng.uniform(-0.2, shape[1] * CELL_M + 0.2, n)
+    y = rng.uniform(-0.2, shape[0] * CELL_M + 0.2, n)
+    z = 0.02 * rng.standard_normal(n)
+    z[::37] += 0.5  # floating mismatches
+    pts = np.column_stack([x, y, z])
+    kept = clipped_points(pts, shape, CELL_M, 2.5, 0.02, 3)
+    ci, ri = np.floor(x / CELL_M).astype(int), np.floor(y / CELL_M).astype(int)
+    slow = []
+    for i in range(n):
+        if not (0 <= ci[i] < shape[1] and 0 <= ri[i] < shape[0]):
+            continue
+        cell = z[(ci == ci[i]) & (ri == ri[i])]
+        tol = 2.5 * max(cell.std(), 0.02)
+        if len(cell) < 3 or abs(z[i] - cell.mean()) <= tol:
+            slow.append(pts[i])
+    # same points in the same order; the std by E[z^2] - E[z]^2 vs numpy's two-pass
+    # differs by ~1e-17 m, far from any point's distance to the clipping threshold
+    np.testing.assert_array_equal(kept, np.array(slow))
+    assert len(kept) < n - 20  # the mismatches and the off-grid points went

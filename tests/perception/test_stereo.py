@@ -151,6 +151,39 @@ def test_voxel_means_match_open3d() -> None:
     assert cKDTree(ours).query(ref_pts)[0].max() < 1e-5
 
 
+def test_voxel_means_against_a_dictionary_of_voxels() -> None:
+    """Runs of points in one voxel (as neighbouring pixels give) and scattered ones:
+    one mean per voxel, ordered by voxel (x, then y, then z index)."""
+    from sunsync.perception.stereo import voxel_means
+
+    rng = np.random.default_rng(5)
+    pts = np.repeat(rng.uniform(-2.0, 2.0, (300, 3)), 4, axis=0)
+    pts += rng.uniform(-0.01, 0.01, pts.shape)
+    pts = np.concatenate([pts, pts[::-7] + 0.003])  # revisits voxels out of order
+    groups: dict[tuple[int, ...], list[np.ndarray]] = {}
+    for p in pts:
+        groups.setdefault(tuple(np.floor(p / 0.1).astype(int)), []).append(p)
+    slow = np.array([np.mean(groups[k], axis=0) for k in sorted(groups)])
+    # the same sums in another order: float64 rounding, ~1e-16 m
+    np.testing.assert_allclose(voxel_means(pts, 0.1), slow, atol=1e-12)
+
+
+def test_strided_points_against_a_pixel_loop() -> None:
+    rig = stereo_rig(*infos())
+    disp = np.random.default_rng(6).uniform(1.0, 60.0, (H, W)).astype(np.float32)
+    disp[np.random.default_rng(7).random((H, W)) < 0.4] = np.nan
+    pts, idx = points_from_disparity(disp, rig, stride_px=3)
+    slow = [
+        (r * W + c, (c - rig.cx_px) * z / F, (r - rig.cy_px) * z / F, z)
+        for r in range(0, H, 3)
+        for c in range(0, W, 3)
+        if np.isfinite(disp[r, c])
+        for z in [F * B / float(disp[r, c])]
+    ]
+    assert idx.tolist() == [s[0] for s in slow]
+    np.testing.assert_allclose(pts, np.array([s[1:] for s in slow]), rtol=1e-12)
+
+
 def test_grey_rejects_wrong_size_and_encoding() -> None:
     rig = stereo_rig(*infos())
     with pytest.raises(PerceptionConfigError, match="camera_info says"):
