@@ -7,8 +7,10 @@ about 55 minutes):
   heading (5 Hz, 0.2 deg), with two 60 s drop-outs of both; odometry alone
   (with tilt) beside each, its start pose given.
 - `gps_denied_final_error_pct`: final position error of odometry + tilt, in % of
-  the distance driven (the kinematic world has no cameras, so stereo VO is not
-  in this row; see localization/stereo_vo.py and its test).
+  the distance driven over the loop. `gps_denied_final_error_pct_vo` adds stereo
+  VO on the simulator's rendered pair (benchmarks/localization_vo.py) over the
+  loop's first 120 s, beside `gps_denied_final_error_pct_segment_odometry`, the
+  same segment without VO (rendering the whole loop would take 6600 pairs).
 - `batch_realtime_factor`: recording duration over the wall time of batch fusion
   of odometry 20 Hz, GPS 5 Hz and tilt 10 Hz (covariance at the last keyframe).
 - `isam2_update_ms`: median wall time of an OnlineFuser.update() that adds a
@@ -18,7 +20,7 @@ about 55 minutes):
 The kinematic world emits no heading; the benchmark draws it from the true yaw
 with 0.2 deg noise, seeded. Medians over `--seeds` seeded runs.
 
-    .venv/bin/python benchmarks/localization.py [--json] [--seeds 3] [--no-dask]
+    .venv/bin/python benchmarks/localization.py [--json] [--seeds 3] [--no-dask] [--no-vo]
 """
 
 from __future__ import annotations
@@ -184,7 +186,7 @@ def _isam2_update_ms(sensors: SensorSet, minutes: float) -> float:
     return 1e3 * statistics.median(times)
 
 
-def run_seed(seed: int) -> dict[str, float]:
+def run_seed(seed: int, with_vo: bool = True) -> dict[str, float]:
     tr = simulate(seed)
     odom = odometry_from_joint_states(tr.joints, tr.geometry)
     t0 = odom[0].t_ns
@@ -205,7 +207,9 @@ def run_seed(seed: int) -> dict[str, float]:
     start = time.perf_counter()
     fuse(bag, covariance_t_ns=[odom[-1].t_ns])
     batch_s = time.perf_counter() - start
+    vo = _vo(tr, odom, seed) if with_vo else {}
     return {
+        **vo,
         "ate_rmse_m_dgps": ate,
         "heading_rmse_deg_dgps": head,
         "ate_rmse_m_odometry_alone": ate_o,
@@ -218,6 +222,13 @@ def run_seed(seed: int) -> dict[str, float]:
         "isam2_update_ms": _isam2_update_ms(full, 20.0),
         "keyframes": float(len(fused.t_ns)),
     }
+
+
+def _vo(tr: Traverse, odom: list[Odometry], seed: int) -> dict[str, float]:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from localization_vo import measure_vo_segment  # type: ignore[import-not-found]
+
+    return dict(measure_vo_segment(tr, odom, seed))
 
 
 def _dask() -> dict[str, Any] | None:
@@ -239,9 +250,10 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print only the JSON object")
     ap.add_argument("--seeds", type=int, default=3, help="seeded runs; medians are reported")
     ap.add_argument("--no-dask", action="store_true", help="skip the Dask throughput part")
+    ap.add_argument("--no-vo", action="store_true", help="skip the rendered-stereo VO segment")
     args = ap.parse_args()
     start = time.perf_counter()
-    runs = [run_seed(seed) for seed in range(1, args.seeds + 1)]
+    runs = [run_seed(seed, not args.no_vo) for seed in range(1, args.seeds + 1)]
     median = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
     dask = None if args.no_dask else _dask()
     result: dict[str, Any] = {
@@ -282,6 +294,18 @@ def main() -> None:
             "gps_denied_final_error_pct",
             None,
             "<= 1.0",
+        ),
+        *(
+            [
+                (
+                    "no GPS, first 120 s: + stereo VO, final error (%)",
+                    "gps_denied_final_error_pct_vo",
+                    "gps_denied_final_error_pct_segment_odometry",
+                    "<= 1.0",
+                )
+            ]
+            if "gps_denied_final_error_pct_vo" in median
+            else []
         ),
         ("batch fusion, x real time (1 core)", "batch_realtime_factor", None, ">= 1000"),
         ("online update per keyframe (ms, median)", "isam2_update_ms", None, "<= 5"),

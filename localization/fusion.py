@@ -75,6 +75,7 @@ class FusionConfig:
     vo_floor_m: float = 0.001
     vo_floor_rad: float = 0.001
     initial_yaw_baseline_m: float = 2.0  # GNSS track used for the first yaw (no heading)
+    initial_velocity_window_s: float = 2.0  # GNSS track used for the first velocity (no odometry)
     min_samples: int = 10  # fewer samples than this in every motion stream: too little to fuse
     min_span_s: float = 1.0
 

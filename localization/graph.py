@@ -238,7 +238,7 @@ class KeyframeGraph:
         k = self.k0
         yaw_free = self.has_abs_yaw or self.has_gnss  # GNSS positions fix ENU axes
         yaw0 = self.initial_yaw_from_gnss() if self.has_gnss and not self.has_abs_yaw else 0.0
-        pose = self.absolute_pose(0, gtsam.Pose3(gtsam.Rot3.Yaw(yaw0), np.zeros(3)))
+        pose = self.absolute_pose(0, gtsam.Pose3(gtsam.Rot3.Yaw(yaw0), self.start_position()))
         out.values.insert(X(k), pose)
         pos_sigma = 10.0 if self.has_gnss else 1e-3
         yaw_sigma = 3.0 if yaw_free else 1e-3
@@ -246,13 +246,10 @@ class KeyframeGraph:
         sigmas = np.array([tilt_sigma, tilt_sigma, yaw_sigma, pos_sigma, pos_sigma, pos_sigma])
         out.graph.add(gtsam.PriorFactorPose3(X(k), pose, diagonal(sigmas)))
         if self.imu_params is not None:
-            v0 = self.world_velocity(int(self.kt[0]), pose.rotation().matrix())
+            v0, v_sigma = self.initial_velocity(pose.rotation().matrix())
             out.values.insert(V(k), v0)
             out.values.insert(B(k), gtsam.imuBias.ConstantBias())
-            v_sigma = 0.05 if self.has_odometry else 0.5
-            out.graph.add(
-                gtsam.PriorFactorVector(V(k), v0, gtsam.noiseModel.Isotropic.Sigma(3, v_sigma))
-            )
+            out.graph.add(gtsam.PriorFactorVector(V(k), v0, diagonal(v_sigma)))
             b_sig = np.array(
                 [self.cfg.imu_accel_bias_prior_mps2] * 3 + [self.cfg.imu_gyro_bias_prior_radps] * 3
             )
@@ -261,6 +258,41 @@ class KeyframeGraph:
             )
         self._absolute(out, 0, pose, None)
         return out
+
+    def start_position(self) -> FloatArray:
+        """The first keyframe's position guess: the world origin without GNSS; with GNSS,
+        the track interpolated at its stamp (its nearer end outside it), so that a first
+        keyframe without a fix of its own still starts where the fixes are. The ENU
+        origin may lie kilometres away (a map origin from the topic map): a guess and a
+        weak prior there sat hundreds of sigma from the fixes and bent the track."""
+        g = self.s.gnss
+        if not self.has_gnss:
+            return np.zeros(3)
+        t = float(self.kt[0])
+        return np.array([np.interp(t, g.t_ns, g.enu_m[:, c]) for c in range(3)])
+
+    def initial_velocity(self, r_world_base: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The first keyframe's world velocity and its 1-sigma per axis, for IMU
+        preintegration: the odometry's body velocity turned into the world; without
+        odometry, the least-squares slope of the GNSS track over its first
+        `initial_velocity_window_s` (a rig that is already moving when the recording
+        starts: a zero-velocity prior would hold the whole track back); with neither,
+        at rest within `unmodelled_speed_mps`."""
+        cfg = self.cfg
+        if self.has_odometry:
+            return self.world_velocity(int(self.kt[0]), r_world_base), np.full(3, 0.05)
+        g = self.s.gnss
+        t_s = (g.t_ns - self.kt[0]) / 1e9
+        near = np.flatnonzero(
+            (t_s >= -cfg.gnss_association_s) & (t_s <= cfg.initial_velocity_window_s)
+        )
+        spread_s2 = float(np.sum((t_s[near] - t_s[near].mean()) ** 2)) if near.size > 2 else 0.0
+        if spread_s2 <= 0.0:
+            return np.zeros(3), np.full(3, cfg.unmodelled_speed_mps)
+        dt = t_s[near] - t_s[near].mean()
+        slope = dt @ (g.enu_m[near] - g.enu_m[near].mean(axis=0)) / spread_s2
+        sigma = np.median(self.gnss_sigma[near], axis=0) / np.sqrt(spread_s2)
+        return np.asarray(slope, dtype=np.float64), np.maximum(sigma, cfg.odom_velocity_floor_mps)
 
     def initial_yaw_from_gnss(self) -> float:
         """The first keyframe's yaw when only GNSS positions fix it: the direction of the

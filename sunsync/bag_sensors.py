@@ -6,26 +6,29 @@ type, with messages) and its messages are read into the sensor's record type
 whatever the topic is called, from ROS 1 or ROS 2 bags alike. A sensor's pose
 in the base frame is the map's `T_base_sensor`; when that is absent it is
 looked up in the bag's /tf_static (composing the static tree), and a sensor
-whose frame is the base frame itself sits at the origin. NavSatFix messages
-without a fix (status -1, or a non-finite position) carry no position
-(sensor_msgs/NavSatStatus) and are left out.
+whose frame is the base frame itself sits at the origin. GNSS fixes are fused
+in ENU at the map's `enu_origin` when it gives one (else at the first fix).
+NavSatFix messages without a fix (status -1, or a non-finite position) carry no
+position (sensor_msgs/NavSatStatus) and are left out.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sunsync.datasets.bags.convert import from_ros
-from sunsync.datasets.bags.io import open_reader
+from sunsync.datasets.bags.io import open_reader, read_messages
+from sunsync.datasets.bodies import Body
 from sunsync.datasets.errors import BagFormatError, TopicMapError
+from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import (
     GnssFix,
     GnssHeading,
@@ -37,10 +40,6 @@ from sunsync.datasets.records import (
 from sunsync.localization.alignment import matrix_to_quat, quat_to_matrix
 from sunsync.localization.sensor_set import Extrinsic, SensorSet
 from sunsync.topic_map import SENSOR_ROS_TYPES, TopicMap
-
-if TYPE_CHECKING:
-    from rosbags.highlevel import AnyReader
-    from rosbags.interfaces import Connection
 
 _RECORD_TYPES: Final[dict[str, type]] = {
     "imu": ImuSample,
@@ -60,28 +59,6 @@ class BagSensors:
 
     sensors: SensorSet
     counts: Mapping[str, int]  # messages read per mapped sensor (GNSS: fixes kept)
-
-
-def _messages(reader: AnyReader, connections: list[Connection]) -> Iterator[tuple[Any, int, Any]]:
-    """(connection, bag stamp ns, decoded message); storage errors (a truncated or
-    corrupt file) become BagFormatError naming the bag. Not `read_records`: that
-    turns a contract topic into the contract's record, and a topic map may name
-    any topic for any sensor (a contract /imu/data as the tilt sensor, say)."""
-    iterator = reader.messages(connections=connections)
-    where = reader.paths[0]
-    while True:
-        try:
-            conn, stamp, raw = next(iterator)
-        except StopIteration:
-            return
-        except Exception as exc:
-            msg = f"cannot read bag {where}: {' '.join(str(exc).split())}; it may be truncated"
-            raise BagFormatError(msg) from exc
-        try:
-            yield conn, stamp, reader.deserialize(raw, conn.msgtype)
-        except Exception as exc:
-            msg = f"cannot decode a {conn.msgtype} on {conn.topic} in bag {where}: {exc}"
-            raise BagFormatError(msg) from exc
 
 
 def _check_topics(path: Path, topic_map: TopicMap, types: Mapping[str, str]) -> None:
@@ -205,11 +182,12 @@ def read_bag_sensors(bag: str | os.PathLike[str], topic_map: TopicMap) -> BagSen
         roles: dict[str, list[str]] = {}  # one topic may feed two sensors (an IMU and tilt)
         for name, sensor in topic_map.sensors.items():
             roles.setdefault(sensor.topic, []).append(name)
+        # not read_records: it turns a contract topic into the contract's record, and a
+        # topic map may name any topic for any sensor (a contract /imu/data as tilt, say)
         wanted = set(roles) | ({_TF_STATIC} if types.get(_TF_STATIC) == _TF_TYPE else set())
-        connections = [c for c in reader.connections if c.topic in wanted]
         streams: dict[str, list[Any]] = {n: [] for n in topic_map.sensors}
         static: list[TfMessage] = []
-        for conn, stamp, msg in _messages(reader, connections):
+        for conn, stamp, msg in read_messages(reader, wanted):
             try:
                 if conn.topic == _TF_STATIC:
                     static.append(from_ros(msg, TfMessage, stamp))
@@ -227,6 +205,7 @@ def read_bag_sensors(bag: str | os.PathLike[str], topic_map: TopicMap) -> BagSen
             raise TopicMapError(msg)
         records.sort(key=lambda r: r.t_ns)  # header stamps; bags are in receive order
     gnss = [f for f in streams.get("gnss", []) if _has_fix(f)]
+    origin = topic_map.sensors["gnss"].enu_origin if "gnss" in topic_map.sensors else None
     sensors = SensorSet(
         odometry=streams.get("odometry", ()),
         odometry_use=topic_map.sensors["odometry"].use
@@ -238,6 +217,7 @@ def read_bag_sensors(bag: str | os.PathLike[str], topic_map: TopicMap) -> BagSen
         heading=streams.get("heading", ()),
         tilt=streams.get("tilt", ()),
         extrinsics=_extrinsics(path, topic_map, streams, static),
+        enu_frame=None if origin is None else EnuFrame(Body.EARTH, *origin),  # NavSatFix: WGS84
     )
     counts = {n: len(gnss) if n == "gnss" else len(r) for n, r in streams.items()}
     return BagSensors(sensors, counts)

@@ -16,7 +16,8 @@ order: `path`, `status` ("ok" | "failed"), `reason` (null when ok),
 `trajectory` (the TUM file), `final_position_m` ([x, y, z] relative to the first
 fused position, in the fused world frame), `metrics` (APE/RPE statistics
 against the ground truth, or null), and extra fields: `output_dir`,
-`frame_id` (the fused world frame's name), `odometry_bag`, `poses`, `duration_s`,
+`frame_id` (the fused world frame's name), `origin_enu_m` (that frame's origin in
+the GNSS ENU frame, or null without GNSS), `odometry_bag`, `poses`, `duration_s`,
 `messages` (per sensor), `skipped` (true when a previous run's outputs were
 reused), `wall_s`, and `metrics_note` when the comparison itself failed (too
 few associated poses, say: the bag is still ok, its metrics null).
@@ -185,6 +186,9 @@ def process_bag(job: BagJob) -> dict[str, Any]:
         "trajectory": str(folder / TRAJECTORY),
         "final_position_m": list(fused.final_position_m),
         "frame_id": fused.frame_id,
+        # where the world origin lies in the GNSS ENU frame (topic map's enu_origin, else
+        # the first fix); None without GNSS
+        "origin_enu_m": None if fused.origin_enu_m is None else list(fused.origin_enu_m),
         "metrics": metrics,
         "output_dir": str(folder),
         "odometry_bag": str(odometry_bag),

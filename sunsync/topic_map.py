@@ -17,6 +17,9 @@ use = ["twist"]            # or ["pose", "twist"]
 
 [sensors.gnss]             # optional, like every sensor (at least one is needed)
 topic = "/fix"
+# optional: the geodetic origin of the ENU frame fixes are fused in (default: the
+# first fix). Give the ground truth's map origin to fuse in the map's axes.
+enu_origin = { latitude_deg = 75.36, longitude_deg = -89.68, altitude_m = 200.0 }
 
 [sensors.heading]          # optional: dual-antenna heading, sensor_msgs/Imu
 topic = "/gnss/heading"
@@ -32,7 +35,12 @@ max_diff_s = 0.01          # association, as evo's --t_max_diff (default 0.01)
 
 Every sensor table takes `topic` (required) and `T_base_sensor` (optional);
 `imu` and `odometry` also take `use` (defaults: all three IMU fields;
-["twist"]). Unknown keys are errors: a misspelt key must not silently drop a
+["twist"]); `gnss` also takes `enu_origin` (WGS84). ENU tangent planes a
+distance d apart differ by a rotation of about d / 6371 km (a tilt) plus the
+meridian convergence (a yaw): a trajectory fused in ENU at the first fix, with a
+ground truth in a map whose origin is kilometres away, compares with it only
+after a full SE(3) alignment, or in the map's own axes through `enu_origin`.
+Unknown keys are errors: a misspelt key must not silently drop a
 sensor. `parse_topic_map` raises TopicMapError naming the file, the field, the
 value and the fix.
 """
@@ -68,16 +76,20 @@ _ODOMETRY_FORMS: Final = (frozenset({"twist"}), frozenset({"pose", "twist"}))
 _TOP_KEYS: Final = frozenset({"base_frame", "sensors", "ground_truth"})
 _GT_KEYS: Final = frozenset({"topic", "align", "max_diff_s"})
 _T_KEYS: Final = frozenset({"xyz_m", "rpy_rad"})
+_ORIGIN_KEYS: Final = ("latitude_deg", "longitude_deg", "altitude_m")
 
 
 @dataclass(frozen=True)
 class SensorTopic:
-    """One mapped sensor: its topic, what of it is fused, and its pose in the
-    base frame (None: look it up in the bag's /tf_static)."""
+    """One mapped sensor: its topic, what of it is fused, its pose in the base
+    frame (None: look it up in the bag's /tf_static) and, for GNSS, the WGS84
+    origin (latitude_deg, longitude_deg, altitude_m) of the ENU frame fixes are
+    fused in (None: the first fix)."""
 
     topic: str
     use: frozenset[str] = frozenset()
     T_base_sensor: Extrinsic | None = None
+    enu_origin: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -157,6 +169,21 @@ def _extrinsic(source: str, where: str, value: object) -> Extrinsic:
     return Extrinsic(xyz, quat_from_rpy(roll, pitch, yaw))
 
 
+def _enu_origin(source: str, where: str, value: object) -> tuple[float, float, float]:
+    table = _table(source, where, value)
+    _unknown_keys(source, where, table, frozenset(_ORIGIN_KEYS))
+    raw = [table.get(k, 0.0 if k == "altitude_m" else None) for k in _ORIGIN_KEYS]
+    lat, lon, alt = _vector3(source, where, raw)
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 360.0):
+        raise _fail(
+            source,
+            where,
+            f"is latitude {lat} deg, longitude {lon} deg",
+            "give WGS84 degrees: latitude in [-90, 90], longitude in [-180, 360]",
+        )
+    return lat, lon, alt
+
+
 def _use(source: str, where: str, name: str, table: Mapping[str, Any]) -> frozenset[str]:
     if name not in _USE_CHOICES:
         return frozenset()
@@ -191,14 +218,17 @@ def _sensor(source: str, name: str, value: object) -> SensorTopic:
     where = f"sensors.{name}"
     table = _table(source, where, value)
     allowed = {"topic", "T_base_sensor"} | ({"use"} if name in _USE_CHOICES else set())
+    allowed |= {"enu_origin"} if name == "gnss" else set()
     _unknown_keys(source, where, table, frozenset(allowed))
     extrinsic = table.get("T_base_sensor")
+    origin = table.get("enu_origin")
     return SensorTopic(
         topic=_topic(source, where, table),
         use=_use(source, where, name, table),
         T_base_sensor=None
         if extrinsic is None
         else _extrinsic(source, f"{where}.T_base_sensor", extrinsic),
+        enu_origin=None if origin is None else _enu_origin(source, f"{where}.enu_origin", origin),
     )
 
 

@@ -3,7 +3,8 @@
 - `contract`: `TOPICS` (topic -> ROS type, record class), the sunsync_msgs typestore;
 - `convert`: record <-> ROS message for every record type;
 - `profiles`: recording profiles (`PROFILES["mission" | "full" | "minimal"]`);
-- `io`: `BagWriter` (zstd-compressed, atomic) and `read_records`;
+- `io`: `BagWriter` (zstd-compressed, atomic), `read_records`, and `read_messages`
+  (decoded messages of an opened reader, for callers that map topics themselves);
 - `info`: `bag_info` / `format_bag_info`, like `ros2 bag info`.
 """
 

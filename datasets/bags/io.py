@@ -284,24 +284,37 @@ def read_records(
     corrupt bag raises BagFormatError (naming the path) at the call; a message
     that does not decode raises it during iteration."""
     reader = open_reader(path)
+    return _iter_records(reader, topics)
+
+
+def read_messages(
+    reader: AnyReader, topics: Iterable[str] | None = None
+) -> Iterator[tuple[Connection, int, Any]]:
+    """(connection, bag stamp ns, decoded rosbags message) for the messages of `topics`
+    (None: all) of an opened reader (`open_reader`), in time order, whatever the topic is
+    called: for callers that map topics to records themselves (a topic map). A storage
+    error (a truncated or corrupt file) or a message that does not decode raises
+    BagFormatError naming the bag."""
     wanted = None if topics is None else set(topics)
     connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
-    return _iter_records(reader, connections)
+    if not connections:
+        return
+    where = reader.paths[0]
+    for conn, stamp, raw in _messages(reader, connections):
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception as exc:
+            text = f"cannot decode a {conn.msgtype} on {conn.topic} in bag {where}: {exc}"
+            raise BagFormatError(text) from exc
+        yield conn, stamp, msg
 
 
 def _iter_records(
-    reader: AnyReader, connections: list[Connection]
+    reader: AnyReader, topics: Iterable[str] | None
 ) -> Iterator[tuple[str, int, Any]]:
     with closing(reader):
-        if not connections:
-            return
         where = reader.paths[0]
-        for conn, stamp, raw in _messages(reader, connections):
-            try:
-                msg = reader.deserialize(raw, conn.msgtype)
-            except Exception as exc:
-                text = f"cannot decode a {conn.msgtype} on {conn.topic} in bag {where}: {exc}"
-                raise BagFormatError(text) from exc
+        for conn, stamp, msg in read_messages(reader, topics):
             spec = TOPICS.get(conn.topic)
             if spec is None or spec.ros_type != conn.msgtype:
                 yield conn.topic, stamp, msg
@@ -325,6 +338,7 @@ def _messages(
         except StopIteration:
             return
         except Exception as exc:
-            text = f"cannot read bag {reader.paths[0]}: {exc}; the bag may be truncated"
+            detail = " ".join(str(exc).split())  # one line, for the CLI
+            text = f"cannot read bag {reader.paths[0]}: {detail}; the bag may be truncated"
             raise BagFormatError(text) from exc
         yield item

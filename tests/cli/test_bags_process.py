@@ -132,15 +132,89 @@ def test_tilt_laser_succeeds_from_imu_and_gnss(
     assert entry["metrics"] is None  # no ground truth in this bag
     _check_outputs(entry)
     # With the IMU's orientation fused the axes are ENU and the origin is the first fused
-    # position: the final position follows the GNSS track's own ENU displacement (34 m).
-    # 5 m: the MTi-G's standalone fixes carry no covariance, so fusion weighs them at its
-    # floor against the IMU; a frame mistake (the first pose's axes, turned by the IMU's
+    # position: the fused track follows the GNSS track's own ENU displacement (34 m; the
+    # altitude falls 27.3 m). A frame mistake (the first pose's axes, turned by the IMU's
     # initial yaw of -73 deg) would be off by about 40 m.
     bag = shared_data("bags", "tilt_laser.bag")
     gnss = [from_ros(m, GnssFix, t) for _, t, m in read_records(bag, ["/position_gps"])]
     lla = np.array([(g.latitude_deg, g.longitude_deg, g.altitude_m) for g in gnss])
+    t_gnss = np.array([g.t_ns for g in gnss], dtype=np.int64)
     enu = EnuFrame(Body.EARTH, *lla[0]).to_enu(lla[:, 0], lla[:, 1], lla[:, 2])
-    assert np.linalg.norm(np.subtract(entry["final_position_m"], enu[-1] - enu[0])) < 5.0
+    tum = read_tum(entry["trajectory"])
+    at_keys = np.column_stack([np.interp(tum.t_ns, t_gnss, enu[:, c]) for c in range(3)])
+    # The fused origin sits on the first fix: 1 m is the fixes' own scatter (float32
+    # latitude steps of 0.42 m; the MTi-G's 4 Hz GPS updates with a 0.7 m sawtooth between).
+    # The zero-velocity prior this replaces held it 3.2 m away, and shrank the 27 m descent.
+    origin_enu = at_keys[0] - tum.positions_m[0]
+    assert np.linalg.norm(origin_enu) < 1.0
+    # Over the first 15 s the track follows GNSS to its scatter (0.7 m rms per axis, 1 m
+    # allowed). In the last 2.8 s GNSS accelerates at 1.1-1.3 m/s^2 north and down while the
+    # IMU feels 0.1 m/s^2 (noise 0.01): fixes without covariance (type 0, weighed at the 5 m
+    # default) give way there, so the final position agrees with GNSS within 3 m, well
+    # inside the fixes' assumed 5 m and the fused final's own 2.1 m 1-sigma times 1.5.
+    early = (tum.t_ns - t_gnss[0]) < 15e9
+    residual = tum.positions_m + origin_enu - at_keys
+    assert np.all(np.sqrt(np.mean(residual[early] ** 2, axis=0)) < 1.0)
+    final_error_m = np.linalg.norm(np.subtract(entry["final_position_m"], enu[-1] - enu[0]))
+    assert final_error_m < 3.0
+
+
+def _kinematic_bag(folder: Path, start_xy_m: tuple[float, float], minutes: float) -> Path:
+    """A kinematic-world bag (the topic contract's odometry, GNSS, tilt and ground truth,
+    at devon-2001's rates) of an L-shaped drive at 0.25 m/s from `start_xy_m` in map."""
+    from sunsync.datasets.bags import BagWriter
+    from sunsync.datasets.scenarios import load_scenario, load_terrain
+    from sunsync.datasets.sunlight import Ephemeris
+    from sunsync.datasets.sunlight.table import SunTable
+    from sunsync.sim.kinematic import KinematicWorld
+
+    sc = load_scenario("devon-2001")
+    t0 = sc.mission.start_window_open_ns + 18 * 3_600_000_000_000  # near local noon
+    duration_ns = int(minutes * 60e9)
+    sun = SunTable.build(Ephemeris(), sc.site, t0, t0 + 2 * duration_ns, step_s=300)
+    leg_m = 0.55 * 0.25 * minutes * 60.0
+    xy = np.array(start_xy_m) + np.array([[0.0, 0.0], [leg_m, 0.0], [leg_m, leg_m]])
+    t = t0 + np.array([0, 1, 2]) * int(leg_m / 0.25 * 1e9)
+    rng = np.random.default_rng(5)
+    world = KinematicWorld(
+        sc, load_terrain(sc).dem, xy, np.array([0.25, 0.25, 0.0]), t, [0.0, np.pi / 2] * 2, sun, rng
+    )
+    topics = {"/wheel_odom", "/gnss/fix", "/tilt", "/ground_truth/odometry"}
+    path = folder / "kinematic"
+    with BagWriter(path) as bag:
+        for chunk in world.run(t0 + duration_ns, chunk_s=60.0):
+            for topic, record in chunk.records:
+                if topic in topics:
+                    bag.write(topic, record)
+    return path
+
+
+def test_a_kinematic_world_bag_matches_its_ground_truth(scheduler: str, tmp_path: Path) -> None:
+    """Kinematic world -> bag -> `bags process` -> metrics, 2.5 km from devon-2001's map
+    origin. In ENU at the first fix (sunsync_mission.toml: SE(3) alignment), and in the
+    map's own ENU through the topic map's enu_origin (position-and-yaw alignment; the
+    fused origin then lies where the truth starts)."""
+    bag = _kinematic_bag(tmp_path, (1800.0, -1800.0), minutes=3.0)
+    mission = (EXAMPLES / "sunsync_mission.toml").read_text()
+    in_map = tmp_path / "in_map.toml"
+    in_map.write_text(
+        mission.replace(
+            'topic = "/gnss/fix"\n',
+            'topic = "/gnss/fix"\n'
+            "enu_origin = { latitude_deg = 75.36, longitude_deg = -89.68, altitude_m = 200.0 }\n",
+        ).replace('align = "se3"', 'align = "posyaw"')
+    )
+    truth = read_bag_topic(bag, "/ground_truth/odometry")
+    for topics, align in ((EXAMPLES / "sunsync_mission.toml", "se3"), (in_map, "posyaw")):
+        entry = _run([bag], topics, tmp_path / align, scheduler)["bags"][0]
+        assert entry["status"] == "ok", entry["reason"]
+        m = entry["metrics"]
+        assert m["align"] == align and m["pairs"] >= 200  # of 2 Hz keyframes over 180 s
+        # dGPS at 3 cm (1 Hz) and wheel odometry: centimetres, as benchmarks/localization.py
+        # measures in-process (the bag and in-process paths fuse the same way)
+        assert m["ape"]["rmse"] <= 0.1
+    # enu_origin: the fused origin is where the truth starts, in map (3 cm fixes; 0.1 m)
+    assert np.linalg.norm(np.subtract(entry["origin_enu_m"], truth.positions_m[0])) < 0.1
 
 
 @pytest.mark.parametrize("name", ["test_bag_mcap", "test_bag_sqlite3"])

@@ -115,6 +115,15 @@ def test_the_content_hash_follows_the_text() -> None:
             '[sensors.gnss]\ntopic = "/fix"\n[ground_truth]\ntopic = "/gt"\nmax_diff_s = 0\n',
             "max_diff_s",
         ),
+        (
+            '[sensors.gnss]\ntopic = "/fix"\nenu_origin = { latitude_deg = 95, longitude_deg = 0 }',
+            "sensors.gnss.enu_origin",
+        ),
+        (
+            '[sensors.gnss]\ntopic = "/fix"\nenu_origin = { lat = 75.0, longitude_deg = 0 }\n',
+            "'lat'",
+        ),
+        ('[sensors.tilt]\ntopic = "/tilt"\nenu_origin = { latitude_deg = 75 }\n', "'enu_origin'"),
         ('[ground_truth]\ntopic = "/gt"\n', "maps no sensor"),
         ('sensor = 1\n[sensors.gnss]\ntopic = "/fix"\n', "'sensor'"),
         ("[sensors.gnss\n", "not valid TOML"),
@@ -125,6 +134,44 @@ def test_mistakes_are_typed_errors_naming_the_file_and_field(text: str, named: s
         topic_map_from_text(text, "my_topics.toml")
     assert "my_topics.toml" in str(err.value)
     assert named in str(err.value)
+
+
+def test_the_gnss_enu_origin_parses_and_reaches_the_sensor_set(
+    shared_data: Callable[..., Path],
+) -> None:
+    """enu_origin (WGS84 degrees, altitude optional) becomes the SensorSet's ENU frame;
+    without it the frame is left to the fusion (the first fix)."""
+    text = (EXAMPLES / "tilt_laser.toml").read_text()
+    tm = topic_map_from_text(
+        text + "enu_origin = { latitude_deg = 47.3763, longitude_deg = 8.5503 }\n", "t.toml"
+    )
+    assert tm.sensors["gnss"].enu_origin == (47.3763, 8.5503, 0.0)
+    bag = shared_data("bags", "tilt_laser.bag")
+    frame = read_bag_sensors(bag, tm).sensors.enu_frame
+    assert frame is not None
+    assert (frame.latitude_deg, frame.longitude_deg, frame.altitude_m) == (47.3763, 8.5503, 0.0)
+    assert (
+        read_bag_sensors(bag, parse_topic_map(EXAMPLES / "tilt_laser.toml")).sensors.enu_frame
+        is None
+    )
+
+
+def test_read_messages_decodes_any_topic_as_read_records_does(
+    shared_data: Callable[..., Path],
+) -> None:
+    """The one message loop (datasets.bags.io.read_messages): the same messages, stamps
+    and order as read_records, decoded but not turned into records."""
+    from contextlib import closing
+
+    from sunsync.datasets.bags.io import open_reader, read_messages
+
+    bag = shared_data("bags", "tilt_laser.bag")
+    with closing(open_reader(bag)) as reader:
+        raw = [(c.topic, t, m) for c, t, m in read_messages(reader, ["/imu_data", "/position_gps"])]
+    records = list(read_records(bag, ["/imu_data", "/position_gps"]))
+    assert [(topic, t) for topic, t, _ in raw] == [(topic, t) for topic, t, _ in records]
+    assert len(raw) == 712  # 356 of each (data README)
+    assert all(hasattr(m, "header") for _, _, m in raw)  # rosbags messages, not records
 
 
 def test_a_missing_file_says_what_to_pass(tmp_path: Path) -> None:

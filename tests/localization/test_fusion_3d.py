@@ -222,3 +222,65 @@ def test_gnss_without_heading_finds_the_first_yaw() -> None:
     pos_err, yaw_err, _ = _errors(fused, d)
     assert np.sqrt(np.mean(pos_err**2)) < 0.05
     assert np.degrees(np.sqrt(np.mean(yaw_err**2))) < 2.0  # course from 2 cm fixes
+
+
+def test_an_enu_origin_far_away_and_a_late_first_fix() -> None:
+    """The ENU origin 8 km away (a map origin given by the topic map, as on the Jacksboro
+    mission) and no fix for the first 10 s: the first keyframe starts on the GNSS track,
+    not at the ENU origin. Started there, its weak prior sat 8 km (800 sigma) from the
+    fixes, and LM bent the start of the track towards it."""
+    d = drive(13, duration_s=120.0)
+    lat, lon, alt = (float(v[0]) for v in FRAME.to_geodetic(np.array([[8000.0, 1300.0, 0.0]])))
+    far = EnuFrame(Body.EARTH, lat, lon, alt)
+    late = [g for g in d.gnss if g.t_ns >= d.t_ns[0] + 10_000_000_000]
+    fused = fuse(SensorSet(odometry=d.odometry, gnss=late, tilt=d.tilt, enu_frame=far))
+    truth = far.to_enu(*FRAME.to_geodetic(d.position_m))
+    i, j = associate(fused.t_ns, d.t_ns)
+    err = np.linalg.norm(fused.position_m[i] + np.array(fused.origin_enu_m) - truth[j], axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.05  # 2 cm dGPS, as in the other tests
+    # the first 10 s ride on odometry (3 % of 3 m) back from the first fix: 0.1 m; the
+    # start guessed at the ENU origin left it 0.34 m off
+    assert err[0] < 0.1
+
+
+def test_imu_and_gnss_of_a_moving_rig_without_odometry() -> None:
+    """A rig already moving at 2 m/s when the recording starts, with an IMU
+    (preintegration) and GNSS but no odometry: the keyframes follow the fixes. The first
+    velocity comes from the GNSS track (with fixes of unknown covariance, weighed at 5 m,
+    a zero-velocity prior held tilt_laser.bag's track back: tests/cli/test_bags_process)."""
+    d = drive(14, duration_s=60.0, speed_mps=2.0, gnss_sigma_m=0.5)
+    dt_s = 0.05
+    acc_world = np.gradient(np.gradient(d.position_m, dt_s, axis=0), dt_s, axis=0)
+    acc_body = d.rotation.inv().apply(acc_world + np.array([0.0, 0.0, 9.80665]))
+    w = d.rotation[1:] * d.rotation[:-1].inv()
+    w_body = d.rotation.inv().apply(np.vstack([w.as_rotvec() / dt_s, w.as_rotvec()[-1:] / dt_s]))
+    unknown = (-1.0,) + (0.0,) * 8
+    imu = [
+        ImuSample(
+            int(t),
+            "base_link",
+            None,
+            unknown,
+            tuple(w_body[k]),
+            (1e-6, 0, 0, 0, 1e-6, 0, 0, 0, 1e-6),
+            tuple(acc_body[k]),
+            (1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4),
+        )
+        for k, t in enumerate(d.t_ns)
+    ]
+    sensors = SensorSet(
+        imu=imu,
+        imu_use=frozenset({"angular_velocity", "linear_acceleration"}),
+        gnss=d.gnss,
+        tilt=d.tilt,
+        enu_frame=FRAME,
+    )
+    fused = fuse(sensors, covariance_t_ns=[])
+    i, j = associate(fused.t_ns, d.t_ns)
+    err = np.linalg.norm(
+        fused.position_m[i] + np.array(fused.origin_enu_m) - d.position_m[j], axis=1
+    )
+    # 0.5 m fixes (1-sigma) at 5 Hz, 2 Hz keyframes: within the fixes' own sigma, start
+    # included (a zero first velocity drags the start back: 2 m/s against the track)
+    assert np.sqrt(np.mean(err**2)) < 0.5
+    assert err[0] < 0.5
