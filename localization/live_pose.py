@@ -1,0 +1,110 @@
+"""The pose the closed loop navigates by: the GTSAM iSAM2 fuser's latest keyframe
+(`localization.online.OnlineFuser`: wheel odometry, dGPS fixes, dual-antenna heading
+and tilt), carried forward to the present by the wheel odometry since that keyframe.
+
+Table 3, step 1 reads the robot's pose "from the state estimator"; a keyframe is
+decided only once records a little newer than it have arrived, so the latest one
+lags the present by up to a keyframe period (0.5 s). The odometry delta between the
+keyframe and now, a planar motion in base_link over well under a metre, closes that
+gap (roll and pitch are held at the keyframe's). Never ground truth.
+
+The fuser's first keyframe is the first odometry stamp it has; it is anchored to a
+dGPS fix only if one lies within `gnss_association_s` of it, and an unanchored first
+keyframe sits at the ENU origin (position prior of 10 m), which then gates every fix
+when the drive starts far from the origin. So nothing reaches the fuser before the
+first valid fix, and odometry from that fix's stamp on (fixes and joint states share
+whole-period stamps).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+from sunsync.datasets.geodesy import EnuFrame
+from sunsync.datasets.records import GnssFix, GnssHeading, Odometry, Tilt
+from sunsync.localization.online import OnlineEstimate, OnlineFuser
+from sunsync.localization.sensor_set import Extrinsic
+
+FloatArray = NDArray[np.float64]
+
+
+def planar_delta(from_xy_yaw: FloatArray, to_xy_yaw: FloatArray) -> tuple[float, float, float]:
+    """(dx, dy, dyaw) of `to` in the frame of `from` (both (x, y, yaw) in odom)."""
+    c, s = math.cos(from_xy_yaw[2]), math.sin(from_xy_yaw[2])
+    dx, dy = to_xy_yaw[0] - from_xy_yaw[0], to_xy_yaw[1] - from_xy_yaw[1]
+    return c * dx + s * dy, -s * dx + c * dy, float(to_xy_yaw[2] - from_xy_yaw[2])
+
+
+def compose_planar(T_map_base: FloatArray, dx_m: float, dy_m: float, dyaw_rad: float) -> FloatArray:
+    """T_map_base followed by a planar motion (dx, dy, dyaw) in base_link."""
+    step = np.eye(4)
+    c, s = math.cos(dyaw_rad), math.sin(dyaw_rad)
+    step[:2, :2] = [[c, -s], [s, c]]
+    step[:2, 3] = dx_m, dy_m
+    return np.asarray(T_map_base @ step)
+
+
+def estimate_matrix(est: OnlineEstimate) -> FloatArray:
+    """The fused keyframe as a 4 x 4 T_map_base."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(est.quat_wxyz, scalar_first=True).as_matrix()
+    T[:3, 3] = est.position_m
+    return T
+
+
+class FusedPose:
+    """Feeds the fuser and answers T_map_base at the latest odometry stamp."""
+
+    def __init__(self, frame: EnuFrame, extrinsics: Mapping[str, Extrinsic] | None = None) -> None:
+        self.fuser = OnlineFuser(enu_frame=frame, extrinsics=extrinsics)
+        self._odom_t_ns: list[int] = []
+        self._odom_xy_yaw: list[tuple[float, float, float]] = []
+        self._first_fix_ns: int | None = None
+
+    def add(self, record: object) -> None:
+        """One sensor record; the types the fuser does not use are ignored, and fixes
+        without a solution (status < 0, NaN) are left out."""
+        if isinstance(record, GnssFix):
+            if record.status < 0 or not math.isfinite(record.latitude_deg):
+                return
+            if self._first_fix_ns is None:
+                self._first_fix_ns = record.t_ns
+        if self._first_fix_ns is None or record.t_ns < self._first_fix_ns:  # type: ignore[attr-defined]
+            if isinstance(record, Odometry):
+                self._remember(record)
+            return
+        if isinstance(record, Odometry):
+            self._remember(record)
+            self.fuser.add(record)
+        elif isinstance(record, (GnssFix, GnssHeading, Tilt)):
+            self.fuser.add(record)
+
+    def _remember(self, odom: Odometry) -> None:
+        qw, _, _, qz = odom.quat_wxyz
+        yaw = 2.0 * math.atan2(qz, qw)  # WheelOdometry's planar quaternion
+        self._odom_t_ns.append(odom.t_ns)
+        self._odom_xy_yaw.append((odom.position_m[0], odom.position_m[1], yaw))
+
+    def current(self) -> tuple[int, FloatArray] | None:
+        """(stamp, T_map_base) now: the fused keyframe advanced by odometry; None before
+        the fuser's first keyframe."""
+        est = self.fuser.update()
+        if est is None or not self._odom_t_ns:
+            return None
+        stamps = np.asarray(self._odom_t_ns, dtype=np.int64)
+        k = max(int(np.searchsorted(stamps, est.t_ns, side="right")) - 1, 0)
+        then = np.asarray(self._odom_xy_yaw[k])
+        now = np.asarray(self._odom_xy_yaw[-1])
+        T = compose_planar(estimate_matrix(est), *planar_delta(then, now))
+        # keep the history from the keyframe on (the next keyframe is later)
+        del self._odom_t_ns[:k], self._odom_xy_yaw[:k]
+        return int(stamps[-1]), T
+
+
+def yaw_of(T: FloatArray) -> float:
+    """Heading (ZYX yaw) of a 4 x 4 pose."""
+    return float(math.atan2(T[1, 0], T[0, 0]))

@@ -1,0 +1,600 @@
+"""The navigation cycle in the physics world: the app wires `sim` to the robot stack
+(which never imports `sim`) and drives from a start to a goal.
+
+Mission time advances in fixed control ticks (the steering controller's 25 Hz,
+`navigation.control`; two physics steps each):
+
+- every tick the controller turns the current arc into wheel speeds from the
+  MEASURED axle angle (the yaw encoder: true angle plus the scenario's encoder
+  noise, as `sunsync.sim_drive`), and the world steps;
+- every 0.2 s (5 Hz) the laser scans and the virtual bumper (`perception.bumper`)
+  checks the current arc's stopping envelope: a return inside stops the rover at
+  once, and its cell becomes impassable in the navigator's grid;
+- at 1.5 Hz of mission time (Table 3) the sensor models publish the records since the
+  last cycle (`sim.physics_sensors`: joint states, dGPS, heading, tilt); on-board
+  wheel odometry and the iSAM2 fuser turn them into the pose (`sunsync.localization.live_pose`:
+  fused keyframe plus odometry since, never ground truth); the stereo pair is rendered
+  at the TRUE camera pose (`sim.camera`), and perception
+  (`perception.stereo`) puts its points into `map` with the ESTIMATED camera pose
+  (fused base_link, measured axle yaw and roll, the mast's extrinsics); the rolling
+  traversability map is updated and pasted into the course grid (`sunsync.navigation.course_map`),
+  whose changed cells go to D* as one batch, and Table 3's cycle
+  (`navigation.cycle`) scores the arcs and picks the next command.
+
+The cycle's compute is measured without stereo (rendering and matching): once as the
+cycle's own work (`navigation_cycle`'s `compute_s`: D* update, arcs, choice) and once
+with the traversability update and paste. Collisions are the world's (issue 4's rule).
+When every arc is blocked the rover backs up straight `backup_m` at half speed, but
+only if it has driven at least 1.5 x that forward since its last back-up, so that it
+reverses over ground it has just crossed (the laser looks forward only; backing up
+blind caused collisions in trials); otherwise it stops (speed 0) and keeps perceiving.
+After `stuck_cycles` blocked cycles in a row the drive ends as stuck, where the paper's
+rover would call its operator. D* plans a point in the grown grid, which
+can thread gaps that no arc of at least 2.5 m radius can follow: that is the usual
+way a drive gets stuck.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from sunsync.course_rocks import add_course_rocks
+from sunsync.datasets.bags import BagWriter
+from sunsync.datasets.geodesy import EnuFrame
+from sunsync.datasets.records import (
+    BumperEvent,
+    CameraInfo,
+    Clock,
+    CmdArc,
+    Image,
+    JointStates,
+    Odometry,
+)
+from sunsync.datasets.scenarios import Scenario
+from sunsync.localization.live_pose import FusedPose, yaw_of
+from sunsync.localization.sensor_set import Extrinsic
+from sunsync.navigation.arcs import ArcSet, Footprint
+from sunsync.navigation.control import SteeringCommand, SteeringController
+from sunsync.navigation.course_map import CourseGrid
+from sunsync.navigation.cycle import CYCLE_HZ, Pose2D, navigation_cycle
+from sunsync.navigation.dstar import DStarLite
+from sunsync.perception.bumper import BumperParams, bumper_event
+from sunsync.perception.stereo import StereoPipeline, stereo_rig
+from sunsync.perception.stereo_params import StereoParams
+from sunsync.perception.traversability import TraversabilityMap, TraversabilityParams
+from sunsync.sim.camera import T_mast_cameras
+from sunsync.sim.hyperion import LASER_MOUNT_M
+from sunsync.sim.physics_sensors import (
+    PhysicsSensorConfig,
+    PhysicsSensors,
+    hold_index,
+    truth_from_states,
+)
+from sunsync.sim.physics_world import PhysicsWorld, WorldState
+from sunsync.sim.rocks import Rocks
+from sunsync.sim.tiles import TileSpec
+from sunsync.sim_drive import (
+    GNSS_ANTENNA_M,
+    WheelOdometry,
+    _Stereo,
+    state_records,
+    static_transforms,
+)
+
+FloatArray = NDArray[np.float64]
+Records = list[tuple[str, object]]
+TYRE_WIDTH_M = 0.2  # Table 1's 1.8 m overall width less the 1.6 m track (scenario note)
+LASER_BLOCK_RADIUS_M = 0.3  # cells around a bumper return made impassable (assumed)
+
+
+@dataclass(frozen=True)
+class ClosedLoopConfig:
+    """How one drive runs. Speed is Table 1's 0.3 m/s; the goal counts as reached within
+    `goal_radius_m` (assumed: Fig. 24's goal region, a few metres across); the Sun is
+    fixed `sun_elevation_deg` up, behind the rover's initial heading (assumed: a course
+    is not a mission time, and a Sun ahead would blind the cameras, section 3)."""
+
+    speed_mps: float = 0.3
+    goal_radius_m: float = 2.0
+    stereo_size_px: tuple[int, int] = (320, 240)
+    laser_rate_hz: float = 5.0
+    cycle_hz: float = CYCLE_HZ
+    map_margin_m: float = 12.0
+    clearance_m: float = 0.15  # beyond the half-width, each side (assumed)
+    impassable_certainty: float = 0.3  # a cell is impassable from this certainty on (assumed)
+    # navigation.arcs' radii at these lengths: its 3 and 6 m plus 1.5 m, so that the
+    # rover can still creep round an obstacle that closes every longer arc (assumed)
+    arc_lengths_m: tuple[float, ...] = (1.5, 3.0, 6.0)
+    stuck_cycles: int = 15  # every arc blocked this many cycles in a row: give up (10 s)
+    backup_m: float = 1.0  # straight back when blocked, over ground just driven (assumed)
+    sun_elevation_deg: float = 30.0
+    timeout_factor: float = 3.0  # give up after this many times the straight-line time
+    timeout_extra_s: float = 60.0
+    tiles: TileSpec = field(default_factory=TileSpec)
+    traversability: TraversabilityParams = field(default_factory=TraversabilityParams)
+    stereo: StereoParams = field(default_factory=StereoParams)
+    bumper: BumperParams = field(default_factory=BumperParams)
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoopResult:
+    reached: bool
+    final_distance_m: float  # true base_link to goal
+    collisions: int
+    bumper_stops: int
+    blocked_cycles: int
+    cycles: int
+    mission_s: float
+    driving_s: float
+    distance_m: float
+    heading_error_deg: float  # mean |heading - bearing to goal| over driving time (Fig. 25)
+    heading_errors_deg: FloatArray  # per driving tick, for histograms
+    cycle_compute_ms: FloatArray  # navigation_cycle's own work per cycle
+    cycle_with_map_ms: FloatArray  # plus traversability update and paste
+    stereo_ms: FloatArray  # render + stereo matching per cycle (excluded from the above)
+    pose_error_m: FloatArray  # |estimated - true| base_link xy at each cycle
+    path_xy_m: FloatArray  # true base_link per tick
+    setup_s: float
+    wall_s: float
+
+    @property
+    def realtime_factor(self) -> float:
+        """Mission seconds per wall second of the loop (world construction excluded)."""
+        return self.mission_s / max(self.wall_s - self.setup_s, 1e-9)
+
+    def summary(self) -> dict[str, Any]:
+        def med(a: FloatArray) -> float | None:
+            return float(np.median(a)) if a.size else None
+
+        def p95(a: FloatArray) -> float | None:
+            return float(np.percentile(a, 95)) if a.size else None
+
+        return {
+            "reached": self.reached,
+            "final_distance_m": self.final_distance_m,
+            "collisions": self.collisions,
+            "bumper_stops": self.bumper_stops,
+            "blocked_cycles": self.blocked_cycles,
+            "cycles": self.cycles,
+            "mission_s": self.mission_s,
+            "driving_s": self.driving_s,
+            "distance_m": self.distance_m,
+            "heading_error_deg": self.heading_error_deg,
+            "cycle_compute_ms_median": med(self.cycle_compute_ms),
+            "cycle_compute_ms_p95": p95(self.cycle_compute_ms),
+            "cycle_with_map_ms_median": med(self.cycle_with_map_ms),
+            "stereo_ms_median": med(self.stereo_ms),
+            "pose_error_m_median": med(self.pose_error_m),
+            "pose_error_m_max": float(self.pose_error_m.max()) if self.pose_error_m.size else None,
+            "setup_s": self.setup_s,
+            "wall_s": self.wall_s,
+            "realtime_factor": self.realtime_factor,
+        }
+
+
+def wrap_rad(a: FloatArray | float) -> Any:
+    return np.angle(np.exp(1j * np.asarray(a)))
+
+
+def heading_errors_rad(path_xy_yaw: FloatArray, goal_xy_m: tuple[float, float]) -> FloatArray:
+    """|heading - bearing to the goal| per pose (N, 3), in [0, pi]."""
+    p = np.asarray(path_xy_yaw, dtype=np.float64).reshape(-1, 3)
+    bearing = np.arctan2(goal_xy_m[1] - p[:, 1], goal_xy_m[0] - p[:, 0])
+    return np.asarray(np.abs(wrap_rad(p[:, 2] - bearing)), dtype=np.float64)
+
+
+def body_line(scenario: Scenario) -> Footprint:
+    """Hyperion's centre line about base_link (halfway between the axles): axle
+    separation plus a wheel diameter long, no width (the course grid is grown by the
+    half-width, `sunsync.navigation.course_map`)."""
+    g = scenario.rover.geometry
+    return Footprint(g.axle_separation_m + 2 * g.wheel_radius_m, 0.0)
+
+
+def half_width_m(scenario: Scenario) -> float:
+    """Half of the track plus a tyre: Table 1's 1.8 m overall width."""
+    return 0.5 * (scenario.rover.geometry.track_width_m + TYRE_WIDTH_M)
+
+
+def stereo_pair(records: Records) -> tuple[Image, Image, CameraInfo, CameraInfo]:
+    """Left and right images and calibrations out of the renderer's contract records."""
+    by_topic = dict(records)
+    left, right = by_topic["/stereo/left/image_raw"], by_topic["/stereo/right/image_raw"]
+    li, ri = by_topic["/stereo/left/camera_info"], by_topic["/stereo/right/camera_info"]
+    if not (
+        isinstance(left, Image)
+        and isinstance(right, Image)
+        and isinstance(li, CameraInfo)
+        and isinstance(ri, CameraInfo)
+    ):
+        raise TypeError("the renderer's stereo records are not Image and CameraInfo records")
+    return left, right, li, ri
+
+
+def T_base_front_axle(half_separation_m: float, yaw_rad: float, roll_rad: float) -> FloatArray:
+    """front_axle in base_link: the steering pivot ahead of base_link, yaw then roll."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("ZX", [yaw_rad, roll_rad]).as_matrix()
+    T[:3, 3] = half_separation_m, 0.0, 0.0
+    return T
+
+
+def T_front_axle_laser(pitch_down_rad: float) -> FloatArray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("y", pitch_down_rad).as_matrix()
+    T[:3, 3] = LASER_MOUNT_M
+    return T
+
+
+def steering_command(cmd: CmdArc) -> SteeringCommand:
+    """A `/cmd_arc` (v, v / R) as the controller's (R, v)."""
+    if abs(cmd.yaw_rate_radps) < 1e-12 or cmd.speed_mps == 0.0:
+        return SteeringCommand(math.inf, cmd.speed_mps)
+    return SteeringCommand(cmd.speed_mps / cmd.yaw_rate_radps, cmd.speed_mps)
+
+
+@dataclass
+class _Log:
+    t_ns: list[int] = field(default_factory=list)
+    xy_yaw: list[tuple[float, float, float]] = field(default_factory=list)
+    driving: list[bool] = field(default_factory=list)
+    compute_ms: list[float] = field(default_factory=list)
+    with_map_ms: list[float] = field(default_factory=list)
+    stereo_ms: list[float] = field(default_factory=list)
+    pose_err_m: list[float] = field(default_factory=list)
+    bumper_stops: int = 0
+    blocked: int = 0
+    cycles: int = 0
+
+
+class ClosedLoop:
+    """One drive from the world's start to `goal_xy_m`; `run` returns the result."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int,
+        start_xy_m: tuple[float, float],
+        start_yaw_rad: float,
+        goal_xy_m: tuple[float, float],
+        config: ClosedLoopConfig | None = None,
+        course_rocks: Rocks | None = None,
+        bag: BagWriter | None = None,
+    ) -> None:
+        wall0 = time.perf_counter()
+        self.cfg = ClosedLoopConfig() if config is None else config
+        self.scenario = scenario
+        self.goal_xy_m = goal_xy_m
+        self.bag = bag
+        rng = np.random.default_rng(seed)
+        sensor_rng, self.axle_rng = rng.spawn(2)
+        self.world = PhysicsWorld(
+            scenario,
+            seed,
+            start_xy_m=start_xy_m,
+            start_yaw_rad=start_yaw_rad,
+            tiles=self.cfg.tiles,
+        )
+        if course_rocks is not None and len(course_rocks):
+            add_course_rocks(self.world, course_rocks)
+        geom = scenario.rover.geometry
+        self.geom = geom
+        self.controller = SteeringController(geom)
+        site = scenario.site
+        frame = EnuFrame(site.body, site.latitude_deg, site.longitude_deg, site.elevation_m)
+        sensor_cfg = PhysicsSensorConfig.from_scenario(scenario, gnss_antenna_xyz_m=GNSS_ANTENNA_M)
+        self.sensors = PhysicsSensors(sensor_cfg, frame, sensor_rng, self.world.t_ns)
+        self.odometry = WheelOdometry(geom)
+        self.pose = FusedPose(frame, {"gnss": Extrinsic(GNSS_ANTENNA_M)})
+        self.camera = _Stereo(self.world, self.cfg.stereo_size_px, seed)
+        self.T_axle_left = T_mast_cameras(self.camera.rig)[0]
+        self.T_axle_laser = T_front_axle_laser(self.world.laser.pitch_down_rad)
+        self.pipeline: StereoPipeline | None = None
+        tp = self.cfg.traversability
+        self.trav = TraversabilityMap(tp, start_xy_m)
+        self.grid = CourseGrid.spanning(
+            np.array([start_xy_m, goal_xy_m]),
+            self.cfg.map_margin_m,
+            tp.cell_m,
+            tp.min_cost,
+            half_width_m(scenario) + self.cfg.clearance_m,
+            self.cfg.impassable_certainty,
+            tp.min_cost + tp.cost_per_traversability,  # the cost at traversability 1
+        )
+        self.dstar = DStarLite(
+            self.grid.local_map(goal_xy_m, self.cfg.goal_radius_m).effective_cost(),
+            self.grid.cell_of(goal_xy_m),
+            self.grid.cell_of(start_xy_m),
+            cell_size_m=tp.cell_m,
+            c_min=tp.min_cost,
+        )
+        self.arcs = ArcSet.default(lengths_m=self.cfg.arc_lengths_m)
+        self.footprint = body_line(scenario)
+        c, s = math.cos(start_yaw_rad), math.sin(start_yaw_rad)
+        el = math.radians(self.cfg.sun_elevation_deg)
+        self.sun_enu = np.array([-c * math.cos(el), -s * math.cos(el), math.sin(el)])
+        self.command = CmdArc(self.world.t_ns, "base_link", 0.0, 0.0)
+        self.joint: JointStates | None = None
+        self.blocked_run = 0  # consecutive cycles with every arc blocked
+        self.backup_until_ns = 0
+        self.forward_m = 0.0  # driven forward since the last back-up (estimated)
+        self.last_xy: tuple[float, float] | None = None
+        self.log = _Log()
+        self.wall0 = wall0
+        self.setup_s = time.perf_counter() - wall0
+
+    # --- the loop -----------------------------------------------------------------------
+
+    def run(self, progress: Callable[[float], None] | None = None) -> ClosedLoopResult:
+        """Drive until the estimated pose is within the goal radius, or the timeout.
+        `progress` gets the fraction of the straight-line distance covered."""
+        cfg, w = self.cfg, self.world
+        tick_s = 1.0 / self.controller.rate_hz
+        tick_ns = round(tick_s * 1e9)
+        laser_every = max(round(self.controller.rate_hz / cfg.laser_rate_hz), 1)
+        cycle_ns = round(1e9 / cfg.cycle_hz)
+        s0 = w.state()
+        t0 = s0.t_ns
+        straight_m = float(np.hypot(*(np.asarray(self.goal_xy_m) - s0.position_m[:2])))
+        timeout_ns = round(
+            (cfg.timeout_factor * straight_m / cfg.speed_mps + cfg.timeout_extra_s) * 1e9
+        )
+        self._write(
+            [("/tf_static", static_transforms(w, t0)), ("/ground_truth/rocks", w.rock_records())]
+        )
+        pending: list[WorldState] = []
+        previous: WorldState | None = None
+        next_cycle = t0
+        reached = False
+        tick = 0
+        s = s0
+        while s.t_ns - t0 < timeout_ns:
+            if s.t_ns >= next_cycle:
+                next_cycle += cycle_ns
+                previous = self._publish(pending, previous)
+                pending = []
+                if self._cycle(s):
+                    reached = True
+                    break
+                if self.blocked_run >= cfg.stuck_cycles:
+                    break
+                if progress is not None:
+                    left = float(np.hypot(*(np.asarray(self.goal_xy_m) - s.position_m[:2])))
+                    progress(min(max(1.0 - left / max(straight_m, 1e-9), 0.0), 1.0))
+            self._drive_tick(s, tick_s)
+            states = w.step(tick_s)
+            pending += states
+            s = states[-1]
+            tick += 1
+            driving = self.command.speed_mps > 0.0
+            self.log.t_ns.append(s.t_ns)
+            self.log.xy_yaw.append(
+                (float(s.position_m[0]), float(s.position_m[1]), float(s.rpy_rad[2]))
+            )
+            self.log.driving.append(driving)
+            if tick % laser_every == 0:
+                self._bumper(s)
+        self._publish(pending, previous)
+        return self._result(reached, s, tick_ns)
+
+    def _drive_tick(self, s: WorldState, tick_s: float) -> None:
+        """The steering controller at its rate, from the measured axle angle."""
+        cmd = steering_command(self.command)
+        if cmd.speed_mps == 0.0:
+            self.world.set_wheel_speeds(np.zeros(4))
+            return
+        sigma = self.scenario.sensors.axle_angle_sigma_rad
+        measured = s.axle_yaw_rad + sigma * float(self.axle_rng.standard_normal())
+        self.world.set_wheel_speeds(self.controller.wheel_speeds_radps(cmd, measured))
+
+    def _publish(self, pending: list[WorldState], previous: WorldState | None) -> WorldState | None:
+        """Sensor records since the last cycle into odometry and the fuser (and the bag)."""
+        if not pending:
+            return previous
+        truth = truth_from_states(pending, previous)
+        recs = self.sensors.records(truth)
+        out: Records = []
+        for _, rec in recs:
+            if isinstance(rec, JointStates):
+                self.joint = rec
+                odom = self.odometry.update(rec)
+                if odom is not None:
+                    self.pose.add(odom)
+                if self.bag is not None:
+                    k = max(int(hold_index(truth.t_ns, np.array([rec.t_ns]))[0]), 0)
+                    out += state_records(self.world, pending[k], odom)
+            else:
+                self.pose.add(rec)
+        if self.bag is not None:
+            fresh = self.world.take_collisions()
+            out += recs
+            out += [("/ground_truth/collisions", c) for c in fresh]
+            out.append(("/clock", Clock(self.world.t_ns)))
+            self._write(out)
+        return pending[-1]
+
+    def _estimated_T_map_base(self) -> FloatArray | None:
+        got = self.pose.current()
+        return None if got is None else got[1]
+
+    def _cycle(self, s: WorldState) -> bool:
+        """Table 3 once; True when the estimated pose has reached the goal."""
+        log = self.log
+        T_map_base = self._estimated_T_map_base()
+        if T_map_base is None or self.joint is None or s.t_ns < self.backup_until_ns:
+            return False
+        x, y, yaw = float(T_map_base[0, 3]), float(T_map_base[1, 3]), yaw_of(T_map_base)
+        log.pose_err_m.append(float(np.hypot(x - s.position_m[0], y - s.position_m[1])))
+        if math.hypot(self.goal_xy_m[0] - x, self.goal_xy_m[1] - y) <= self.cfg.goal_radius_m:
+            self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
+            return True
+        tic = time.perf_counter()
+        records = self.camera.records(s.t_ns, self.sun_enu)
+        left, right, left_info, right_info = stereo_pair(records)
+        if self.pipeline is None:
+            self.pipeline = StereoPipeline(stereo_rig(left_info, right_info), self.cfg.stereo)
+        half = self.geom.axle_separation_m / 2
+        axle_yaw, axle_roll = self.joint.positions[4], self.joint.positions[5]
+        T_cam = T_map_base @ T_base_front_axle(half, axle_yaw, axle_roll) @ self.T_axle_left
+        res = self.pipeline.process(left, right, T_cam)
+        log.stereo_ms.append((time.perf_counter() - tic) * 1e3)
+        tic = time.perf_counter()
+        self.trav.recentre((x, y))
+        self.trav.update(res.points_map_m)
+        self.grid.paste(self.trav)
+        local = self.grid.local_map(self.goal_xy_m, self.cfg.goal_radius_m)
+        result = navigation_cycle(
+            Pose2D(s.t_ns, x, y, yaw),
+            local,
+            self.dstar,
+            self.arcs,
+            self.footprint,
+            self.cfg.speed_mps,
+            current=self.command,
+        )
+        log.with_map_ms.append((time.perf_counter() - tic) * 1e3)
+        log.compute_ms.append(result.compute_s * 1e3)
+        log.cycles += 1
+        cmd = result.command
+        if self.last_xy is not None and self.command.speed_mps > 0:
+            self.forward_m += math.hypot(x - self.last_xy[0], y - self.last_xy[1])
+        self.last_xy = (x, y)
+        if result.arc_index < 0:
+            log.blocked += 1
+            self.blocked_run += 1
+            if self.forward_m >= 1.5 * self.cfg.backup_m:  # back along the way it came
+                back_mps = 0.5 * self.cfg.speed_mps
+                cmd = CmdArc(s.t_ns, "base_link", -back_mps, 0.0)
+                self.backup_until_ns = s.t_ns + round(self.cfg.backup_m / back_mps * 1e9)
+                self.forward_m = 0.0
+        else:
+            self.blocked_run = 0
+        self._set_command(cmd)
+        if self.bag is not None:
+            trav, cert = self.trav.occupancy_grids(s.t_ns)
+            self._write(
+                [
+                    *((k, v) for k, v in records if not k.startswith("/ground_truth")),
+                    ("/traversability", trav),
+                    ("/traversability/certainty", cert),
+                    ("/localization/odometry", _odometry(s.t_ns, T_map_base)),
+                ]
+            )
+        return False
+
+    def _bumper(self, s: WorldState) -> None:
+        """The laser virtual bumper on the current arc; a stop marks the return."""
+        cmd = self.command
+        if cmd.speed_mps <= 0.0:
+            return
+        scan = self.world.laser_scan()
+        event = bumper_event(scan, cmd.speed_mps, cmd.yaw_rate_radps, self.cfg.bumper)
+        out: Records = [("/scan", scan), ("/bumper", event)]
+        if event.stop:
+            self.log.bumper_stops += 1
+            self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
+            self._block_return(event)
+        self._write(out)
+
+    def _block_return(self, event: BumperEvent) -> None:
+        """The bumper's nearest return, through the estimated pose, into the grid."""
+        T_map_base = self._estimated_T_map_base()
+        r = event.nearest_range_m
+        if T_map_base is None or self.joint is None or r is None:
+            return
+        a = float(event.nearest_bearing_rad or 0.0)
+        p_laser = np.array([r * math.cos(a), r * math.sin(a), 0.0, 1.0])
+        half = self.geom.axle_separation_m / 2
+        T = T_map_base @ T_base_front_axle(half, self.joint.positions[4], self.joint.positions[5])
+        p_map = T @ self.T_axle_laser @ p_laser
+        self.grid.block(p_map[None, :2], LASER_BLOCK_RADIUS_M)
+
+    def _set_command(self, cmd: CmdArc) -> None:
+        self.command = cmd
+        self._write([("/cmd_arc", cmd)])
+
+    def _write(self, records: Records) -> None:
+        if self.bag is None:
+            return
+        from sunsync.datasets.bags.convert import bag_stamp_ns
+
+        for topic, rec in sorted(records, key=lambda r: int(bag_stamp_ns(r[1]) or 0)):
+            self.bag.write(topic, rec)
+
+    def _result(self, reached: bool, s: WorldState, tick_ns: int) -> ClosedLoopResult:
+        log = self.log
+        path = np.asarray(log.xy_yaw, dtype=np.float64).reshape(-1, 3)
+        driving = np.asarray(log.driving, dtype=np.bool_)
+        errs = np.degrees(heading_errors_rad(path[driving], self.goal_xy_m))
+        steps = np.hypot(*np.diff(path[:, :2], axis=0).T) if len(path) > 1 else np.zeros(0)
+        final = float(np.hypot(*(np.asarray(self.goal_xy_m) - s.position_m[:2])))
+        return ClosedLoopResult(
+            reached=reached and final <= self.cfg.goal_radius_m + 0.5,
+            final_distance_m=final,
+            collisions=self.world.collision_count,
+            bumper_stops=log.bumper_stops,
+            blocked_cycles=log.blocked,
+            cycles=log.cycles,
+            mission_s=len(path) * tick_ns / 1e9,
+            driving_s=float(driving.sum()) * tick_ns / 1e9,
+            distance_m=float(steps.sum()),
+            heading_error_deg=float(statistics.fmean(errs)) if errs.size else 0.0,
+            heading_errors_deg=errs,
+            cycle_compute_ms=np.asarray(log.compute_ms),
+            cycle_with_map_ms=np.asarray(log.with_map_ms),
+            stereo_ms=np.asarray(log.stereo_ms),
+            pose_error_m=np.asarray(log.pose_err_m),
+            path_xy_m=path[:, :2],
+            setup_s=self.setup_s,
+            wall_s=time.perf_counter() - self.wall0,
+        )
+
+    def close(self) -> None:
+        self.world.close()
+
+
+def _odometry(t_ns: int, T_map_base: FloatArray) -> Odometry:
+    q = Rotation.from_matrix(T_map_base[:3, :3]).as_quat(scalar_first=True)
+    p = T_map_base[:3, 3]
+    zero = (0.0,) * 36
+    return Odometry(
+        t_ns,
+        "map",
+        "base_link",
+        (float(p[0]), float(p[1]), float(p[2])),
+        (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+        zero,
+        zero,
+    )
+
+
+def run_closed_loop(
+    scenario: Scenario,
+    seed: int,
+    start_xy_m: tuple[float, float],
+    start_yaw_rad: float,
+    goal_xy_m: tuple[float, float],
+    config: ClosedLoopConfig | None = None,
+    course_rocks: Rocks | None = None,
+    bag: BagWriter | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> ClosedLoopResult:
+    """Build the world, drive to the goal, close the world."""
+    loop = ClosedLoop(
+        scenario, seed, start_xy_m, start_yaw_rad, goal_xy_m, config, course_rocks, bag
+    )
+    try:
+        return loop.run(progress)
+    finally:
+        loop.close()

@@ -1,0 +1,125 @@
+"""Obstacle courses for the closed loop (paper section 3.4): impassable rocks covering
+a given fraction of a corridor from start to goal, added to the physics world.
+
+Section 3.4 measures obstacle density as "the area the robot drove through [that]
+was impassable": 6.9 % on average, up to 30 %. Here the obstacles are `sim.rocks`
+boulders (0.6 m to 2 m across, 0.3 m to 1 m tall: taller than the 20 cm the rover
+surmounts, section 2.1, so any wheel contact is a collision), at uniform random
+positions in the corridor (a Poisson process). Overlapping discs of mean area a at
+density n cover 1 - exp(-n a) of the ground, so n = -ln(1 - D) / a covers D in
+expectation; `covered_fraction` measures the realised fraction on a fine raster.
+Start and goal keep a clear disc so that the rover is not dropped onto a rock and
+the goal can be reached.
+
+The world's tiles scatter their own small rocks (under 20 cm, `sim.tiles`); the
+course rocks join each tile's set (`add_course_rocks`), so that they are bodies,
+collide, cast shadows and are rendered like the others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sunsync.datasets.terrain import Dem
+from sunsync.sim.ground import refine_ground
+from sunsync.sim.physics_world import PhysicsWorld
+from sunsync.sim.rocks import BOULDER_DIAMETER_M, Rocks, sample_diameters_m, scatter_rocks
+from sunsync.sim.tiles import TileSpec
+
+FloatArray = NDArray[np.float64]
+MEAN_SAMPLE = 20000  # diameters drawn to estimate the mean footprint (fixed seed)
+
+
+def mean_footprint_m2(span_m: tuple[float, float] = BOULDER_DIAMETER_M) -> float:
+    """E[pi D^2 / 4] of `sim.rocks`' diameter law over `span_m` (by a fixed sample)."""
+    d = sample_diameters_m(np.random.default_rng(0), MEAN_SAMPLE, span_m)
+    return float(np.mean(np.pi * d**2 / 4.0))
+
+
+def corridor_ground(
+    dem: Dem,
+    spec: TileSpec,
+    seed: int,
+    origin_xy_m: tuple[float, float],
+    size_m: tuple[float, float],
+) -> Dem:
+    """The physics world's true ground over a rectangle: the same pure function of
+    position and seed that its tiles are cut from (`sim.ground`)."""
+    c = spec.cell_size_m
+    shape = (round(size_m[1] / c) + 1, round(size_m[0] / c) + 1)
+    return refine_ground(dem, origin_xy_m, shape, c, seed, spec.detail)
+
+
+def course_rocks(
+    ground: Dem,
+    density_fraction: float,
+    rng: np.random.Generator,
+    clear_xy_m: FloatArray,
+    clear_radius_m: float,
+) -> Rocks:
+    """Boulders over `ground`'s extent covering `density_fraction` of it in expectation,
+    none whose footprint meets a disc of `clear_radius_m` about any of `clear_xy_m`."""
+    if not 0.0 <= density_fraction < 1.0:
+        raise ValueError(f"density_fraction={density_fraction} must be in [0, 1)")
+    per_m2 = -math.log1p(-density_fraction) / mean_footprint_m2()
+    rocks = scatter_rocks(ground, rng, per_m2, boulder_fraction=1.0)
+    keep = np.ones(len(rocks), dtype=np.bool_)
+    for xy in np.asarray(clear_xy_m, dtype=np.float64).reshape(-1, 2):
+        gap = np.hypot(*(rocks.centres_m[:, :2] - xy).T)
+        keep &= gap > clear_radius_m + rocks.radii_m
+    return rocks.subset(np.flatnonzero(keep))
+
+
+def covered_fraction(
+    rocks: Rocks, origin_xy_m: tuple[float, float], size_m: tuple[float, float], cell_m: float
+) -> float:
+    """Fraction of the rectangle under at least one rock's bounding disc (raster)."""
+    nx, ny = max(round(size_m[0] / cell_m), 1), max(round(size_m[1] / cell_m), 1)
+    covered = np.zeros((ny, nx), dtype=np.bool_)
+    if len(rocks) == 0:
+        return 0.0
+    k = math.ceil(float(rocks.radii_m.max()) / cell_m) + 1
+    offs = np.arange(-k, k + 1)
+    dr, dc = (a.ravel() for a in np.meshgrid(offs, offs, indexing="ij"))
+    c = np.floor((rocks.centres_m[:, 0] - origin_xy_m[0]) / cell_m).astype(np.int64)
+    r = np.floor((rocks.centres_m[:, 1] - origin_xy_m[1]) / cell_m).astype(np.int64)
+    rr, cc = r[:, None] + dr, c[:, None] + dc
+    cx = origin_xy_m[0] + (cc + 0.5) * cell_m - rocks.centres_m[:, 0:1]
+    cy = origin_xy_m[1] + (rr + 0.5) * cell_m - rocks.centres_m[:, 1:2]
+    hit = (np.hypot(cx, cy) <= rocks.radii_m[:, None]) & (rr >= 0) & (rr < ny)
+    hit &= (cc >= 0) & (cc < nx)
+    covered[rr[hit], cc[hit]] = True
+    return float(covered.mean())
+
+
+def add_course_rocks(world: PhysicsWorld, rocks: Rocks) -> None:
+    """Make `rocks` part of the world: each loaded tile takes those whose centres fall
+    in it, tiles loaded later do too, and the active rock bodies are refreshed.
+
+    `sim.tiles.TileManager` has no hook for extra rocks, so this wraps its tile loader
+    on this one instance (a tile dropped and loaded again gets its course rocks back)."""
+    tiles = world.tiles
+    size = tiles.spec.cells_per_tile * tiles.spec.cell_size_m
+    keys = np.floor(rocks.centres_m[:, :2] / size).astype(np.int64)
+
+    def join(key: tuple[int, int]) -> None:
+        mine = np.flatnonzero((keys[:, 0] == key[0]) & (keys[:, 1] == key[1]))
+        tile = tiles.tiles[key]
+        joined = Rocks.concatenate([tile.rocks, rocks.subset(mine)])
+        tiles.tiles[key] = dataclasses.replace(tile, rocks=joined)
+
+    load = tiles._load
+
+    def load_with_course(key: tuple[int, int]) -> None:
+        load(key)
+        join(key)
+
+    tiles._load = load_with_course  # type: ignore[method-assign]
+    for key in sorted(tiles.tiles):
+        join(key)
+    s = world.state()
+    tiles._activate_rocks(float(s.position_m[0]), float(s.position_m[1]))

@@ -1,0 +1,155 @@
+"""The closed loop in the physics world (issue 7 "Navigation cycle", issue 8 "what one
+navigation cycle uses"), and its small parts against slow references."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sunsync.datasets.records import CmdArc
+from sunsync.datasets.scenarios import load_scenario, load_terrain
+from sunsync.localization.live_pose import compose_planar, planar_delta
+from sunsync.navigation.course_map import CourseGrid
+from sunsync.perception.traversability import TraversabilityMap, TraversabilityParams
+from sunsync.sim.rocks import Rocks, form_vertices_m, rock_forms
+from sunsync.sim.tiles import TileSpec
+
+from sunsync.closed_loop import (
+    ClosedLoopConfig,
+    heading_errors_rad,
+    run_closed_loop,
+    steering_command,
+)
+from sunsync.course_rocks import corridor_ground, course_rocks, covered_fraction
+
+
+def test_planar_delta_then_compose_recovers_the_odometry_pose() -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        a = np.array([*rng.uniform(-5, 5, 2), rng.uniform(-math.pi, math.pi)])
+        b = np.array([*rng.uniform(-5, 5, 2), rng.uniform(-math.pi, math.pi)])
+        Ta = compose_planar(np.eye(4), *a)
+        Tb = compose_planar(Ta, *planar_delta(a, b))
+        # odom pose b by composing a's pose with the delta: exact up to rounding
+        assert np.allclose(Tb[:2, 3], b[:2], atol=1e-9)
+        assert math.isclose(
+            math.atan2(Tb[1, 0], Tb[0, 0]), math.atan2(math.sin(b[2]), math.cos(b[2])), abs_tol=1e-9
+        )
+
+
+def test_heading_error_against_a_loop() -> None:
+    rng = np.random.default_rng(2)
+    poses = np.column_stack([rng.uniform(-10, 10, (50, 2)), rng.uniform(-7, 7, 50)])
+    goal = (3.0, -4.0)
+    got = heading_errors_rad(poses, goal)
+    for p, e in zip(poses, got, strict=True):
+        b = math.atan2(goal[1] - p[1], goal[0] - p[0])
+        d = (p[2] - b) % (2 * math.pi)
+        assert math.isclose(e, min(d, 2 * math.pi - d), abs_tol=1e-9)
+
+
+def test_steering_command_inverts_cmd_arc() -> None:
+    assert math.isinf(steering_command(CmdArc(0, "base_link", 0.3, 0.0)).arc_radius_m)
+    cmd = steering_command(CmdArc(0, "base_link", 0.3, 0.3 / -5.0))
+    assert math.isclose(cmd.arc_radius_m, -5.0) and cmd.speed_mps == 0.3
+
+
+def test_course_grid_paste_and_growth_against_a_slow_reference() -> None:
+    p = TraversabilityParams(size_m=6.0)
+    trav = TraversabilityMap(p, (3.1, 2.2))
+    rng = np.random.default_rng(3)
+    trav.certainty = rng.uniform(0, 1, trav.shape) * (rng.random(trav.shape) < 0.7)
+    trav.step_m = np.where(rng.random(trav.shape) < 0.03, 1.0, 0.0)  # a few impassable
+    grid = CourseGrid.spanning(
+        np.array([[0.0, 0.0], [10.0, 5.0]]), 1.0, p.cell_m, 1.0, 0.6, 0.5, 5.0
+    )
+    grid.paste(trav)
+    cost, cert = trav.cost_and_certainty()
+    # slow reference: cell by cell through map coordinates
+    eff = np.full(grid.shape, 1.0)
+    doubt = np.full(grid.shape, 1.0)
+    for r in range(trav.shape[0]):
+        for c in range(trav.shape[1]):
+            x = trav.origin_xy_m[0] + (c + 0.5) * p.cell_m
+            y = trav.origin_xy_m[1] + (r + 0.5) * p.cell_m
+            gr, gc = grid.cell_of((x, y))
+            if cert[r, c] > 0:
+                k = cost[r, c]
+                if math.isinf(k) and cert[r, c] < 0.5:
+                    k = 5.0
+                    doubt[gr, gc] = 1.0 + cert[r, c] * (k - 1.0)
+                eff[gr, gc] = np.inf if math.isinf(k) else 1.0 + cert[r, c] * (k - 1.0)
+    assert np.allclose(grid.effective_cost(), eff, equal_nan=False)
+    grown = np.array(eff)
+    for r in range(grid.shape[0]):
+        for c in range(grid.shape[1]):
+            for rr in range(max(r - 3, 0), min(r + 4, grid.shape[0])):
+                for cc in range(max(c - 3, 0), min(c + 4, grid.shape[1])):
+                    if math.hypot(rr - r, cc - c) * p.cell_m <= 0.6:
+                        grown[r, c] = max(grown[r, c], doubt[rr, cc])
+                        if math.isinf(eff[rr, cc]):
+                            grown[r, c] = np.inf
+    assert np.array_equal(
+        np.isinf(grid.local_map((-50.0, -50.0), 0.5).effective_cost()), np.isinf(grown)
+    )
+    assert np.allclose(
+        grid.local_map((-50.0, -50.0), 0.5).effective_cost()[~np.isinf(grown)],
+        grown[~np.isinf(grown)],
+    )
+
+
+def test_course_rocks_cover_the_asked_fraction() -> None:
+    sc = load_scenario("devon-2001")
+    sx, sy = sc.mission.start_xy_m
+    origin, size = (sx, sy - 10.0), (40.0, 20.0)
+    ground = corridor_ground(load_terrain(sc).dem, TileSpec(), 5, origin, size)
+    for d in (0.069, 0.2):
+        rocks = course_rocks(ground, d, np.random.default_rng(4), np.zeros((0, 2)), 0.0)
+        # one 800 m^2 corridor of ~1 m^2 rocks: the Poisson count's spread is ~20 %
+        assert abs(covered_fraction(rocks, origin, size, 0.1) - d) < 0.35 * d
+        assert np.all(rocks.heights_m > 0.2)  # every course rock is impassable (section 2.1)
+
+
+def _boulder(x_m: float, y_m: float, z_m: float, diameter_m: float) -> Rocks:
+    hull = form_vertices_m(rock_forms()[0], diameter_m) + np.array([x_m, y_m, z_m])
+    radius = float(np.hypot(hull[:, 0] - x_m, hull[:, 1] - y_m).max())
+    return Rocks(
+        np.array([[x_m, y_m, z_m]]),
+        np.array([0.5 * diameter_m]),
+        np.array([radius]),
+        (hull,),
+        np.array([0]),
+        np.array([diameter_m]),
+        np.array([0.0]),
+    )
+
+
+def test_rover_drives_around_a_rock_on_the_straight_line_to_the_goal() -> None:
+    sc = load_scenario("devon-2001")
+    sx, sy = sc.mission.start_xy_m
+    goal = (sx + 16.0, sy)
+    rx, ry = sx + 8.0, sy
+    ground = corridor_ground(load_terrain(sc).dem, TileSpec(), 11, (rx - 2, ry - 2), (4.0, 4.0))
+    rz = float(ground.elevation_at(np.array([rx]), np.array([ry]))[0])
+    rock = _boulder(rx, ry, rz, 1.0)
+    result = run_closed_loop(sc, 11, (sx, sy), 0.0, goal, ClosedLoopConfig(), rock)
+    assert result.reached, result.summary()
+    assert result.collisions == 0
+    # the rover's centre passed the rock by at least its half-width (0.9 m) plus the
+    # rock's radius less 0.2 m of slack for the body's corners
+    gap = np.hypot(result.path_xy_m[:, 0] - rx, result.path_xy_m[:, 1] - ry).min()
+    assert gap > 0.9 + float(rock.radii_m[0]) - 0.2
+    assert result.pose_error_m.max() < 0.5  # fused pose, not truth: close but not equal
+    assert result.pose_error_m.max() > 0.0
+    assert result.cycles > 10 and np.all(result.cycle_compute_ms > 0)
+
+
+@pytest.mark.parametrize("density", [1.0, -0.1])
+def test_course_density_out_of_range_is_refused(density: float) -> None:
+    from sunsync.datasets.errors import SunsyncError
+
+    from sunsync.nav_course import CourseSpec
+
+    with pytest.raises(SunsyncError, match="density-fraction"):
+        CourseSpec(density)
