@@ -67,3 +67,7 @@ class PerceptionConfigError(SunsyncError):
 
 class OperatorCommandError(SunsyncError):
     """An operator command (a JSON line of the live channel) that cannot be used."""
+
+
+class DriveCommandError(SunsyncError):
+    """A fixed drive command (arc radius, speed, duration) the rover cannot drive."""

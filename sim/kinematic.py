@@ -10,6 +10,7 @@ the rover. No rocks, no wheel-terrain contact: that is the physics world's job.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -18,7 +19,15 @@ from numba import njit
 from numpy.typing import NDArray
 from sunsync.datasets.bodies import BODY_CONSTANTS
 from sunsync.datasets.geodesy import EnuFrame
+from sunsync.datasets.injection import Timeline, apply_faults
 from sunsync.datasets.lighting import LightingMaps
+from sunsync.datasets.records import (
+    BumperEvent,
+    Diagnostics,
+    DiagnosticStatus,
+    HardwareStatus,
+    LinkState,
+)
 from sunsync.datasets.rover import (
     PowerBalance,
     integrate_battery_wh,
@@ -29,7 +38,7 @@ from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.sunlight.table import SunTable
 from sunsync.datasets.terrain import Dem
 from sunsync.datasets.terrain.attitude import TerrainSlopes
-from sunsync.sim.sensors import SensorModel, SensorState, TrueMotion
+from sunsync.sim.sensors import NOMINAL_BUS_V, SensorModel, SensorState, TrueMotion
 
 FloatArray = NDArray[np.float64]
 
@@ -42,6 +51,20 @@ ARRIVAL_M = 0.5  # a wait point or the final goal counts as reached within this 
 TURN_RATE_RADPS = 0.1
 PASS_M = 3.0  # a wait point passed within this distance counts as reached
 DENSIFY_M = 1.0  # route points are at most this far apart for the follower (< LOOKAHEAD_M)
+STATUS_HZ = 2.0  # /bumper and /hardware/status: faster than the 1.5 Hz navigation cycle
+HEARTBEAT_HZ = 1.0  # /diagnostics heartbeats and /link
+#: On-board processes whose heartbeats /diagnostics carries (Fig. 9's components).
+PROCESSES = (
+    "state_estimator",
+    "stereo_mapper",
+    "laser_mapper",
+    "navigator",
+    "mission_executive",
+    "vehicle_controller",
+)
+# Stand-in: the kinematic world renders no images, so the stereo mapper's valid-pixel
+# fraction is drawn from this range (assumed: textured Arctic ground, Sun behind).
+STEREO_VALID_RANGE = (0.75, 0.95)
 
 
 def densify_schedule(
@@ -253,25 +276,22 @@ class KinematicWorld:
         sun: SunTable,
         rng: np.random.Generator,
         lighting: LightingMaps | None = None,
+        timeline: Timeline | None = None,
     ) -> None:
         """Follow a schedule: the route's samples with their times, speeds and headings
         (speed 0 marks a wait or charge until the next sample's time). The mission starts
         at the first sample's time. With `lighting`, terrain shadows (where and while the
-        maps cover) remove the direct beam from the true panel power."""
+        maps cover) remove the direct beam from the true panel power. With `timeline`,
+        its delays hold the rover in place and its faults are applied to the records."""
         self.scenario = scenario
         self.dem = dem
-        path_xy_m, path_speed_mps, path_t_ns, path_yaw_rad = densify_schedule(
-            np.asarray(path_xy_m, dtype=np.float64),
-            np.asarray(path_speed_mps, dtype=np.float64),
-            np.asarray(path_t_ns, dtype=np.int64),
-            np.asarray(path_yaw_rad, dtype=np.float64),
-            DENSIFY_M,
-        )
-        self.path_xy_m = np.ascontiguousarray(path_xy_m, dtype=np.float64)
-        self.path_speed_mps = np.ascontiguousarray(path_speed_mps, dtype=np.float64)
         self.start_ns = int(path_t_ns[0])
-        self.path_t_s = np.ascontiguousarray((np.asarray(path_t_ns) - self.start_ns) / 1e9)
-        self.path_yaw_rad = np.ascontiguousarray(path_yaw_rad, dtype=np.float64)
+        self.timeline = timeline or Timeline()
+        self._boundaries_ns = self.start_ns + np.round(
+            np.asarray(self.timeline.boundaries_s(), dtype=np.float64) * 1e9
+        ).astype(np.int64)
+        self.stopped = False  # the robot's emergency stop (its health monitor sets it)
+        self._set_schedule(path_xy_m, path_speed_mps, path_t_ns, path_yaw_rad)
         self.sun = sun
         self.lighting = lighting
         self.slopes = TerrainSlopes.of(dem)
@@ -282,6 +302,8 @@ class KinematicWorld:
             scenario.site.elevation_m,
         )
         self.sensors = SensorModel(scenario, self.frame, rng)
+        # the status records draw from their own stream, leaving the sensors' as they were
+        self.status_rng = rng.spawn(1)[0]
         d0 = self.path_xy_m[min(5, len(self.path_xy_m) - 1)] - self.path_xy_m[0]
         self.state = _FollowState(
             float(self.path_xy_m[0, 0]),
@@ -297,17 +319,54 @@ class KinematicWorld:
         self.browned_out = False  # battery emptied: the drive is off until it recovers to reserve
         self.truth = TruthLog()
 
+    def _set_schedule(
+        self,
+        path_xy_m: FloatArray,
+        path_speed_mps: FloatArray,
+        path_t_ns: NDArray[np.int64],
+        path_yaw_rad: FloatArray,
+    ) -> None:
+        path_xy_m, path_speed_mps, path_t_ns, path_yaw_rad = densify_schedule(
+            np.asarray(path_xy_m, dtype=np.float64),
+            np.asarray(path_speed_mps, dtype=np.float64),
+            np.asarray(path_t_ns, dtype=np.int64),
+            np.asarray(path_yaw_rad, dtype=np.float64),
+            DENSIFY_M,
+        )
+        self.path_xy_m = np.ascontiguousarray(path_xy_m, dtype=np.float64)
+        self.path_speed_mps = np.ascontiguousarray(path_speed_mps, dtype=np.float64)
+        self.path_t_s = np.ascontiguousarray((np.asarray(path_t_ns) - self.start_ns) / 1e9)
+        self.path_yaw_rad = np.ascontiguousarray(path_yaw_rad, dtype=np.float64)
+
+    def follow(
+        self,
+        path_xy_m: FloatArray,
+        path_speed_mps: FloatArray,
+        path_t_ns: NDArray[np.int64],
+        path_yaw_rad: FloatArray,
+    ) -> None:
+        """Follow a new schedule (a replan) from where the rover is now."""
+        self._set_schedule(path_xy_m, path_speed_mps, path_t_ns, path_yaw_rad)
+        self.state = dataclasses.replace(self.state, path_index=0, done=False)
+
     @property
     def done(self) -> bool:
         return self.state.done
 
     def step(self, duration_s: float) -> Chunk:
         """Advance up to `duration_s` of mission time: less if the final goal is reached,
-        or if the battery runs empty (the drive browns out) or recovers to reserve."""
+        if the battery runs empty (the drive browns out) or recovers to reserve, or at the
+        next start or end of an injected delay or fault (a step is wholly one or the other)."""
         sc = self.scenario
         geom = sc.rover.geometry
+        ahead = self._boundaries_ns[self._boundaries_ns > self.t_ns]
+        if ahead.size:
+            duration_s = min(duration_s, (int(ahead[0]) - self.t_ns) / 1e9)
         n = max(round(duration_s / DT_S), 1)
         s = self.state
+        mission_s = (self.t_ns - self.start_ns) / 1e9
+        faults = self.timeline.faults_at(mission_s)
+        hold = self.browned_out or self.stopped or self.timeline.held_at(mission_s)
         rows, _, done = _follow(
             self.path_xy_m,
             self.path_speed_mps,
@@ -327,7 +386,7 @@ class KinematicWorld:
             AXLE_TIME_CONSTANT_S,
             ARRIVAL_M,
             TURN_RATE_RADPS,
-            self.browned_out,
+            hold,
         )
         if done:  # keep the steps up to and including arrival at the route's end
             last = len(self.path_xy_m) - 1
@@ -352,12 +411,49 @@ class KinematicWorld:
             done,
         )
         self.t_ns = int(t[-1])
-        self.energy_wh = float(power.energy_wh[-1])
-        self.last_power_ns = int(power.t_ns[-1])
+        if power.t_ns.size:  # a step shorter than a second may hold no 1 Hz sample
+            self.energy_wh = float(power.energy_wh[-1])
+            self.last_power_ns = int(power.t_ns[-1])
         self._log(motion, power)
         records = self.sensors.records(motion, self.sensor_state)
         records += self.sensors.power_records(power.t_ns, power.balance, power.energy_wh)
-        return Chunk(self.t_ns, records, bool(np.any(rows[:, 5] > 0.0)))
+        records += self._status_records(motion.t_ns, power)
+        return Chunk(self.t_ns, apply_faults(records, faults), bool(np.any(rows[:, 5] > 0.0)))
+
+    def _status_records(
+        self, t_ns: NDArray[np.int64], power: _PowerSeries
+    ) -> list[tuple[str, object]]:
+        """Nominal safety and process status: the laser bumper (clear: no rocks here), the
+        hardware status (motor currents from the true locomotion power), the comm link
+        (up) and each process's heartbeat; injected faults then change these records."""
+        out: list[tuple[str, object]] = []
+        fast = t_ns[t_ns % round(1e9 / STATUS_HZ) == 0]
+        if power.t_ns.size:
+            k = np.clip(np.searchsorted(power.t_ns, fast, side="right") - 1, 0, power.t_ns.size - 1)
+            amps = power.balance.locomotion_w[k] / 4.0 / NOMINAL_BUS_V
+        else:
+            amps = np.zeros(fast.size)
+        for t, a in zip(fast.tolist(), amps.tolist(), strict=True):
+            out.append(("/bumper", BumperEvent(t, "front_axle", False, None, None)))
+            out.append(("/hardware/status", HardwareStatus(t, False, (True,) * 4, (a,) * 4, ())))
+        slow = t_ns[t_ns % round(1e9 / HEARTBEAT_HZ) == 0]
+        valid = self.status_rng.uniform(*STEREO_VALID_RANGE, slow.size)
+        for t, v in zip(slow.tolist(), valid.tolist(), strict=True):
+            out.append(("/link", LinkState(t, True)))
+            statuses = tuple(
+                DiagnosticStatus(
+                    p,
+                    0,
+                    "ok",
+                    "hyperion",
+                    (("heartbeat_ns", str(t)), ("stereo_valid_fraction", f"{v:.3f}"))
+                    if p == "stereo_mapper"
+                    else (("heartbeat_ns", str(t)),),
+                )
+                for p in PROCESSES
+            )
+            out.append(("/diagnostics", Diagnostics(t, statuses)))
+        return out
 
     def _power_event(self, energy_wh: FloatArray) -> int | None:
         """Index of the 1 Hz sample where the battery runs empty and the low-voltage

@@ -243,7 +243,11 @@ class PhysicsWorld:
         r_laser = r_axle @ Rotation.from_euler("y", p.pitch_down_rad).as_matrix()
         origin = axle_pos + r_axle @ np.asarray(LASER_MOUNT_M)
         dirs = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(n)]) @ r_laser.T
-        return angles, origin, dirs
+        return (
+            np.asarray(angles, dtype=np.float64),
+            np.asarray(origin, dtype=np.float64),
+            np.asarray(dirs, dtype=np.float64),
+        )
 
     def laser_scan(self) -> LaserScan:
         """One planar scan from the mast (`rayTestBatch`, rays skip the rover)."""

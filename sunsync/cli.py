@@ -72,6 +72,14 @@ def mission_run(
     out: Annotated[
         Path, typer.Option(help="Output directory for the bag, report and summary.json.")
     ] = Path("runs/mission"),
+    inject: Annotated[
+        Path | None,
+        typer.Option(help="Injection timeline TOML: delay, fault, operator tables (README)."),
+    ] = None,
+    operator_channel: Annotated[
+        Path | None,
+        typer.Option(help="Live operator commands: a JSON-lines file or named pipe."),
+    ] = None,
     json_out: JsonFlag = False,
 ) -> None:
     """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""
@@ -104,7 +112,12 @@ def mission_run(
                 hours=f"{done_s / 3600:.1f} / {total_s / 3600:.1f} h mission time",
             )
 
-        result = run_mission(scenario, out, fid, seed, on_progress, chosen)
+        from sunsync.datasets.injection import load_timeline
+
+        timeline = load_timeline(inject) if inject is not None else None
+        result = run_mission(
+            scenario, out, fid, seed, on_progress, chosen, None, timeline, operator_channel
+        )
     s = result.summary
     if json_out:
         _print_json(s)
@@ -118,6 +131,83 @@ def mission_run(
         f"localization ATE (unaligned): {s['ate_rmse_m']:.3f} m\n"
         f"bag:     {s['bag']}\nreport:  {s['report']}\nsummary: {result.summary_path}"
     )
+
+
+@mission_app.command("sweep")
+@one_line_errors
+def mission_sweep(
+    scenario: Annotated[
+        str, typer.Option(help="Embedded scenario name or a scenario TOML path.")
+    ] = "devon-2001",
+    seeds: Annotated[int, typer.Option(help="Seeded variations per delay.")] = 4,
+    fidelity: Annotated[str, typer.Option(help="'kinematic' or 'physics'.")] = "kinematic",
+    delays_h: Annotated[
+        str, typer.Option("--delays-h", help="Injected delays, hours, comma-separated.")
+    ] = "0",
+    flux_range: Annotated[
+        str, typer.Option(help="LOW,HIGH: the world's flux factor is drawn in this range.")
+    ] = "1,1",
+    vary_start: Annotated[
+        bool, typer.Option(help="Draw each start time over the window (else TEMPEST chooses).")
+    ] = False,
+    faults: Annotated[
+        str, typer.Option(help="Fault kinds to draw one from per case, comma-separated.")
+    ] = "",
+    workers: Annotated[
+        int | None, typer.Option(help="Workers of a new Dask LocalCluster (default 1).")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Use an existing Dask scheduler, tcp://HOST:PORT.")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="Output directory: one folder per case.")] = Path(
+        "runs/sweep"
+    ),
+    json_out: JsonFlag = False,
+) -> None:
+    """Run seeded mission variations (start time, flux, delays, faults) on dask.distributed;
+    DIR/summary.json holds every case's outcome. Exit 1 if any case failed."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from sunsync.datasets.scenarios import load_scenario
+    from sunsync.sweep import format_sweep, run_sweep, sweep_cases
+
+    def floats(text: str, flag: str) -> list[float]:
+        try:
+            return [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise SunsyncError(f"{flag} '{text}' is not comma-separated numbers") from None
+
+    lo_hi = floats(flux_range, "--flux-range")
+    if len(lo_hi) != 2:
+        raise SunsyncError(f"--flux-range '{flux_range}' must be LOW,HIGH")
+    cases = sweep_cases(
+        load_scenario(scenario),
+        seeds,
+        floats(delays_h, "--delays-h") or [0.0],
+        (lo_hi[0], lo_hi[1]),
+        vary_start,
+        [f.strip() for f in faults.split(",") if f.strip()],
+    )
+    with Progress(
+        TextColumn("[bold]sweep[/bold]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        transient=True,
+        console=None if not json_out else _stderr_console(),
+    ) as progress:
+        task = progress.add_task("sweep", total=len(cases))
+        summary = run_sweep(
+            scenario,
+            cases,
+            out,
+            fidelity,
+            workers,
+            scheduler,
+            on_done=lambda n, _total: progress.update(task, completed=n),
+        )
+    typer.echo(json.dumps(summary, indent=2) if json_out else format_sweep(summary))
+    if summary["failed"]:
+        raise typer.Exit(1)
 
 
 def _stderr_console() -> Any:
@@ -197,6 +287,41 @@ def bags_info(
         _print_json(info.as_dict())
     else:
         typer.echo(format_bag_info(info))
+
+
+@bags_app.command("process")
+@one_line_errors
+def bags_process(
+    bags: Annotated[
+        list[Path],
+        typer.Argument(help="Bags (ROS 1 .bag, ROS 2 folder, .mcap, .db3), or folders of bags."),
+    ],
+    topics: Annotated[
+        Path,
+        typer.Option(
+            help="Topic map (TOML): which topic carries which sensor; or a folder of "
+            "<bag name>.toml, one per bag."
+        ),
+    ],
+    out: Annotated[Path, typer.Option(help="Output directory: one folder per bag.")],
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Worker processes of a new Dask LocalCluster; default: CPUs."),
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Use an existing Dask scheduler, tcp://HOST:PORT.")
+    ] = None,
+    json_out: JsonFlag = False,
+) -> None:
+    """Fuse each bag's trajectory on Dask: per bag DIR/<bag>/ holds trajectory.tum, an
+    odometry bag (/localization/odometry), summary.json and metrics against the mapped
+    ground truth; DIR/summary.json covers all. Unchanged bags are reused; exit 1 if any fails."""
+    from sunsync.bags_process import process_bags_command
+
+    text, all_ok = process_bags_command(bags, topics, out, workers, scheduler, json_out)
+    typer.echo(text)
+    if not all_ok:
+        raise typer.Exit(1)
 
 
 @eval_app.command("traj")
@@ -361,3 +486,195 @@ def view(
     rrd = result["rrd"]
     where = f"saved {rrd}; open it with `rerun {rrd}`" if rrd else "sent to the viewer"
     typer.echo(f"{bag}: {where}\nlogged: {logged}")
+
+
+stereo_app = typer.Typer(help="Stereo perception tools.", no_args_is_help=True)
+app.add_typer(stereo_app, name="stereo")
+
+
+@stereo_app.command("tune")
+@one_line_errors
+def stereo_tune(
+    source: Annotated[
+        list[str],
+        typer.Argument(
+            help="A bag, a left/right image pair (two files or a folder), or a scenario."
+        ),
+    ],
+    params: Annotated[Path | None, typer.Option(help="Stereo parameters TOML.")] = None,
+    sweep: Annotated[
+        str | None, typer.Option(help="NAME=V1,V2,...: one entity path per setting.")
+    ] = None,
+    watch: Annotated[bool, typer.Option(help="Re-run whenever --params changes.")] = False,
+    save: Annotated[
+        Path | None, typer.Option(help="Save the recording here (default: viewer if a display).")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="Output directory for summary.json.")] = Path(
+        "runs/stereo_tune"
+    ),
+    frames: Annotated[int, typer.Option(help="At most this many frames.")] = 10,
+    focal_px: Annotated[float | None, typer.Option(help="Image pairs: focal length.")] = None,
+    baseline_m: Annotated[float | None, typer.Option(help="Image pairs: baseline.")] = None,
+    json_out: JsonFlag = False,
+) -> None:
+    """Tune stereo in rerun (Fig. 12): images, disparity, the cloud coloured by
+    traversability, the patch grid as a mesh, per-frame valid fraction and range error."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from sunsync.stereo_tune import run_tune
+
+    with Progress(
+        TextColumn("[bold]stereo tune[/bold]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        transient=True,
+        console=None if not json_out else _stderr_console(),
+    ) as bar:
+
+        def progress(total: int) -> Callable[[], None]:
+            task = bar.add_task("tune", total=total)
+            return lambda: bar.advance(task)
+
+        s = run_tune(
+            source, params, sweep, watch, save, out, frames, focal_px, baseline_m, progress
+        )
+    if json_out:
+        _print_json(s)
+        return
+    where = f"saved {s['recording']}" if s["recording"] else "sent to the viewer"
+    typer.echo(f"{' '.join(source)}: {s['frames']} frames, {where}; summary {out / 'summary.json'}")
+    for row in s["settings"]:
+        err = row["range_error_m"]
+        typer.echo(
+            f"  {row['entity']:<32} valid {row['valid_fraction']:.3f}  "
+            f"range error {'-' if err is None else f'{err:.3f} m'}  "
+            f"impassable {row['impassable_fraction']:.3f}  {row['ms_median']:.0f} ms"
+        )
+
+
+sim_app = typer.Typer(help="The physics world: drive it, characterise it.", no_args_is_help=True)
+app.add_typer(sim_app, name="sim")
+
+
+@sim_app.command("drive")
+@one_line_errors
+def sim_drive_command(
+    scenario: Annotated[
+        str, typer.Option(help="Embedded scenario name or a scenario TOML path.")
+    ] = "devon-2001",
+    arc_radius_m: Annotated[
+        float, typer.Option(help="R_robot in m, positive left; 'inf' drives straight.")
+    ] = float("inf"),
+    speed_mps: Annotated[float, typer.Option(help="Commanded speed, m/s.")] = 0.3,
+    duration_s: Annotated[float, typer.Option(help="Simulated seconds to drive.")] = 60.0,
+    seed: Annotated[int | None, typer.Option(help="World seed; default: the scenario's.")] = None,
+    out: Annotated[Path, typer.Option(help="Output directory (bag, summary.json).")] = Path(
+        "runs/sim_drive"
+    ),
+    json_out: JsonFlag = False,
+) -> None:
+    """Drive a fixed arc in the physics world with the steering controller in the loop;
+    record DIR/bag and write DIR/summary.json (with the track's fitted error or radius)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from sunsync.datasets.scenarios import load_scenario
+    from sunsync.sim_drive import check_command, sim_drive
+
+    sc = load_scenario(scenario)
+    check_command(sc, arc_radius_m, speed_mps, duration_s)
+    with Progress(
+        TextColumn("driving"),
+        BarColumn(),
+        TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+        TimeRemainingColumn(),
+        transient=True,
+        console=None if not json_out else _stderr_console(),
+    ) as progress:
+        task = progress.add_task("drive", total=duration_s)
+        summary = sim_drive(
+            sc,
+            arc_radius_m,
+            speed_mps,
+            duration_s,
+            sc.seed if seed is None else seed,
+            out,
+            lambda t_s: progress.update(task, completed=t_s),
+        )
+    if json_out:
+        _print_json(summary)
+        return
+    if "track_error_cm_mean" in summary:
+        fit = f"track error {summary['track_error_cm_mean']:.1f} cm mean"
+    elif "fitted_radius_m" in summary:
+        pct = summary["radius_error_pct"]
+        fit = f"fitted radius {summary['fitted_radius_m']:.2f} m ({pct:+.1f} %)"
+    else:
+        fit = "track too short to fit"
+    typer.echo(
+        f"{summary['distance_m']:.1f} m in {duration_s:.0f} s, {fit}, "
+        f"{summary['collisions']} collisions, {summary['realtime_factor']:.1f}x real time; "
+        f"bag {summary['bag']}, summary {out / 'summary.json'}"
+    )
+
+
+nav_app = typer.Typer(help="Navigation in the physics world.", no_args_is_help=True)
+app.add_typer(nav_app, name="nav")
+
+
+@nav_app.command("course")
+@one_line_errors
+def nav_course_command(
+    density_fraction: Annotated[
+        float, typer.Option(help="Fraction of the corridor covered by impassable rocks.")
+    ] = 0.069,
+    seeds: Annotated[int, typer.Option(help="Courses 0..N-1, each its own seed.")] = 1,
+    length_m: Annotated[float, typer.Option(help="Start-to-goal distance, m (east).")] = 100.0,
+    scenario: Annotated[str, typer.Option(help="Embedded scenario name.")] = "devon-2001",
+    out: Annotated[Path, typer.Option(help="Output directory (summary.json).")] = Path(
+        "runs/nav_course"
+    ),
+    json_out: JsonFlag = False,
+) -> None:
+    """Drive seeded obstacle courses (section 3.4) with the closed loop: rendered stereo,
+    perception, fused pose, D* and arcs, steering controller, laser bumper; write
+    DIR/summary.json (reached, collisions, heading error, compute per cycle)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.table import Table
+
+    from sunsync.nav_course import CourseSpec, format_rows, nav_course
+
+    spec = CourseSpec(density_fraction, length_m, scenario=scenario)
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TimeRemainingColumn(),
+        transient=True,
+        console=None if not json_out else _stderr_console(),
+    ) as progress:
+        task = progress.add_task("courses", total=float(seeds))
+        summary = nav_course(
+            spec,
+            seeds,
+            out,
+            progress=lambda s, f: progress.update(
+                task, completed=s + f, description=f"course {s + 1}/{seeds}"
+            ),
+        )
+    if json_out:
+        _print_json(summary)
+        return
+    table = Table(
+        "seed", "outcome", "collisions", "heading err deg", "mission s", "cycle ms", "covered"
+    )
+    for row in format_rows(summary):
+        table.add_row(*row)
+    from rich.console import Console
+
+    Console().print(table)
+    heading = summary["heading_error_deg"]
+    typer.echo(
+        f"success {summary['success_rate']:.0%} ({summary['seeds']} courses, "
+        f"{summary['collisions']} collisions), heading error "
+        f"{'-' if heading is None else f'{heading:.1f} deg'}; summary {out / 'summary.json'}"
+    )

@@ -1,9 +1,12 @@
 """The mission runner: wires the world to the robot stack for one mission and
 writes the bag, the report and `summary.json`.
 
-Kinematic fidelity, the only one so far: the baseline plan, the kinematic
-world, batch GTSAM fusion of its GNSS and wheel odometry. Fields of the summary
-that nothing computes yet (autonomy modes, collisions, replans, faults) are null.
+Kinematic fidelity, the only one so far (issue 8: "no navigation cycle and no
+rendering"): the plan is followed with the rover kinematics, while on board the
+mission executive (with TEMPEST replanning), the health monitor, sliding autonomy
+and the operator run on the records the world produces, with the injection
+timeline's delays and faults applied; GTSAM fusion runs in batch afterwards.
+Collisions are null: the kinematic world has no contact model.
 """
 
 from __future__ import annotations
@@ -20,12 +23,14 @@ import numpy as np
 from sunsync.datasets.bags import BagWriter, Storage
 from sunsync.datasets.bags.profiles import PROFILES
 from sunsync.datasets.errors import SunsyncError
+from sunsync.datasets.injection import Timeline
 from sunsync.datasets.records import GnssFix, Odometry
 from sunsync.datasets.scenarios import Scenario, load_scenario
 from sunsync.datasets.sunlight import Ephemeris
 from sunsync.datasets.sunlight.table import SunTable
 from sunsync.localization.fusion import fuse_batch
 from sunsync.localization.metrics import ate_rmse_m
+from sunsync.onboard import Onboard, bounded_replanner, drive
 from sunsync.outputs import iso_utc, write_json_atomic
 from sunsync.plan_run import planning_context, tempest_config
 from sunsync.planning.baseline import plan_baseline
@@ -33,7 +38,7 @@ from sunsync.planning.plan import Plan
 from sunsync.planning.tempest import plan_tempest
 from sunsync.sim.kinematic import KinematicWorld, TruthLog
 
-CHUNK_S = 600.0  # mission time advanced per world step (and per progress update)
+CHUNK_S = 60.0  # mission time advanced per world step while all is well
 TIME_LIMIT_S = 172_800.0  # a mission not home this long after its planned start is stopped
 
 
@@ -53,15 +58,19 @@ class MissionOutputs:
 
 
 def run_mission(
-    scenario_name: str,
+    scenario_name: str | Scenario,
     out_dir: Path,
     fidelity: Fidelity = Fidelity.KINEMATIC,
     seed: int | None = None,
     on_progress: Callable[[float, float], None] | None = None,
     planner: Planner = Planner.TEMPEST,
     cache_dir: Path | None = None,
+    timeline: Timeline | None = None,
+    operator_channel: Path | None = None,
 ) -> MissionOutputs:
-    """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time."""
+    """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time.
+    `timeline` injects delays and faults and scripts the operator; `operator_channel`
+    is a live JSON-lines command file or pipe (navigation.operator)."""
     wall0 = time.perf_counter()
     stages: dict[str, float] = {}
     mark = [time.perf_counter()]
@@ -71,7 +80,9 @@ def run_mission(
         stages[name] = stages.get(name, 0.0) + now - mark[0]
         mark[0] = now
 
-    scenario = load_scenario(scenario_name)
+    scenario = (
+        scenario_name if isinstance(scenario_name, Scenario) else load_scenario(scenario_name)
+    )
     seed = scenario.seed if seed is None else seed
     out_dir.mkdir(parents=True, exist_ok=True)
     bag_path = out_dir / "mission_bag"
@@ -81,11 +92,16 @@ def run_mission(
     ctx = planning_context(scenario, cache_dir)
     dem = ctx.dem
     lap("terrain_sun_lighting")
+    replanner = None
     if planner is Planner.TEMPEST:
-        plan = plan_tempest(scenario, dem, ctx.sun, ctx.lighting, tempest_config(scenario)).plan
+        config = tempest_config(scenario)
+        result = plan_tempest(scenario, dem, ctx.sun, ctx.lighting, config)
+        plan = result.plan
+        replanner = bounded_replanner(ctx, result, config)
     else:
         plan = plan_baseline(scenario, dem, ctx.sun, lighting=ctx.lighting)
     lap("plan")
+    timeline = timeline or Timeline()
     until_ns = plan.start_ns + int(TIME_LIMIT_S * 1e9)
     world_sun = SunTable.build(Ephemeris(), scenario.site, plan.start_ns, until_ns)
     world = KinematicWorld(
@@ -98,7 +114,9 @@ def run_mission(
         world_sun,
         np.random.default_rng(seed),
         ctx.lighting,
+        timeline,
     )
+    onboard = Onboard(scenario, plan, replanner, ctx.frame, timeline, operator_channel)
     gnss: list[GnssFix] = []
     odom: list[Odometry] = []
     truth_odom: list[Odometry] = []
@@ -106,11 +124,12 @@ def run_mission(
     with BagWriter(bag_path, Storage.MCAP, PROFILES["mission"]) as bag:
         bag.write("/plan", plan.path_record())
         bag.write("/plan/waypoints", plan.waypoints_record())
+        bag.write("/autonomy/mode", onboard.autonomy.changes[0].record())
         lap("world")
-        for chunk in world.run(until_ns, CHUNK_S):
+        for chunk, out in drive(world, onboard, until_ns, CHUNK_S):
             lap("world")
             bag.driving = chunk.driving
-            for topic, record in chunk.records:
+            for topic, record in (*chunk.records, *out.records):
                 bag.write(topic, record)
                 if topic == "/gnss/fix":
                     gnss.append(record)  # type: ignore[arg-type]
@@ -138,9 +157,12 @@ def run_mission(
     report_path = write_report(out_dir, scenario, dem, plan, world.truth, fused, ate, ctx.lighting)
     lap("report")
     summary = _summary(scenario, fidelity, seed, plan, world.truth, ate, bag_path, report_path)
+    summary.update(onboard.summary(world.truth))
     summary["reached_final_goal"] = world.done
     summary["localization_keyframes"] = len(fused.t_ns)
     summary["bag_bytes"] = sum(p.stat().st_size for p in bag_path.rglob("*") if p.is_file())
+    stages["world"] -= onboard.process_s  # the loop's time, less the robot's own
+    stages["onboard"] = onboard.process_s
     summary["stage_wall_s"] = {k: round(v, 3) for k, v in stages.items()}
     summary["wall_s"] = round(time.perf_counter() - wall0, 2)
     summary_path = out_dir / "summary.json"
@@ -189,10 +211,10 @@ def _summary(
             "predicted_battery_end_wh": round(float(plan.energy_wh[-1]), 2),
             "meets_reserve": plan.meets_reserve,
         },
-        "autonomy_fraction": None,  # no health monitor or autonomy modes yet
+        "autonomy_fraction": None,  # filled in by the onboard summary
         "collisions": None,  # the kinematic world has no contact model
-        "replans": None,  # the baseline planner does not replan
-        "faults": None,  # no fault injection yet
+        "replans": None,
+        "faults": None,
         "ate_rmse_m": round(ate, 4),
         "bag": str(bag_path),
         "report": str(report_path),

@@ -49,8 +49,15 @@ def test_summary_has_every_field_and_nulls_for_the_uncomputed(mission) -> None: 
     summary = json.loads((out / "summary.json").read_text())
     assert summary == result.summary
     assert set(summary) >= REQUIRED
-    for field in ("autonomy_fraction", "collisions", "replans", "faults"):
-        assert summary[field] is None
+    assert summary["collisions"] is None  # the kinematic world has no contact model
+    # nothing injected: autonomous all the way, no replan, no fault
+    assert summary["autonomy_fraction"] == {
+        "autonomous": 1.0,
+        "safeguarded_teleop": 0.0,
+        "monitored_teleop": 0.0,
+    }
+    assert summary["replans"] == 0
+    assert summary["faults"] == []
     assert summary["reached_final_goal"] is True
     assert 1000.0 < summary["distance_m"] < 1600.0
     assert summary["battery_min_wh"] <= summary["battery_end_wh"] <= summary["battery_start_wh"]

@@ -1,0 +1,89 @@
+"""The mission executive on hand-made plans: slack and margin against the schedule,
+waiting at early arrivals, replanning when late and free to drive (not when held),
+and an unreachable goal as a fault, not a crash."""
+
+import numpy as np
+import pytest
+from sunsync.datasets.errors import InfeasiblePlan
+from sunsync.navigation.executive import ExecutiveConfig, MissionExecutive, PoseTracker, Route
+from sunsync.planning.plan import Plan
+
+NS = 1_000_000_000
+
+
+def _plan(t0: int = 0) -> Plan:
+    """100 m east at 0.25 m/s (400 s), a 600 s charge at (100, 0), then 100 m north."""
+    t = t0 + np.array([0, 400, 700, 1000, 1400]) * NS
+    xy = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 0.0], [100.0, 0.0], [100.0, 100.0]])
+    speed = np.array([0.25, 0.0, 0.0, 0.25, 0.0])
+    energy = np.array([300.0, 290.0, 310.0, 330.0, 320.0])
+    return Plan("test", t, xy, np.zeros(5), speed, energy, energy * 0, energy * 0,
+                np.array([1, 4]), 100.0)  # fmt: skip
+
+
+def test_route_merges_waits_and_gives_deadlines() -> None:
+    r = Route.of(_plan())
+    assert r.xy_m.tolist() == [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]]
+    assert (r.leave_ns // NS).tolist() == [0, 1000, 1400]
+    assert r.deadline_ns(0, 0.5) == 200 * NS  # halfway along the first leg
+    assert r.energy_at(1, 0.0, 550 * NS) == pytest.approx(300.0)  # mid-charge, by time
+
+
+def test_slack_on_time_early_and_late() -> None:
+    ex = MissionExecutive(_plan(), None)
+    on_time = ex.update(200 * NS, (50.0, 0.3), 295.0, True).status
+    assert on_time.schedule_slack_s == pytest.approx(0.0, abs=1.0)  # 0.3 m off the line
+    assert on_time.energy_margin_wh == pytest.approx(0.0, abs=0.1)
+    early = ex.update(420 * NS, (99.0, 0.0), 290.0, True).status
+    assert early.schedule_slack_s == pytest.approx(580.0)  # arrived: waits until 1000 s
+    assert early.goal_index == 1
+    _, hold = ex.target(420 * NS)
+    assert hold == 1000 * NS  # an early arrival waits for the plan's departure
+    late = ex.update(1300 * NS, (100.0, 20.0), 300.0, True).status
+    assert late.schedule_slack_s == pytest.approx(1080.0 - 1300.0)  # 20 m = 80 s in
+
+
+def test_replans_when_late_and_free_not_while_held() -> None:
+    calls = []
+
+    def replanner(xy, t_ns, wh, goal):  # type: ignore[no-untyped-def]
+        calls.append((xy, t_ns, wh, goal))
+        return _plan(t_ns)
+
+    cfg = ExecutiveConfig(lateness_s=300.0, held_after_s=60.0)
+    ex = MissionExecutive(_plan(), replanner, cfg)
+    ex.update(100 * NS, (25.0, 0.0), 300.0, True)
+    for t in (200, 400, 600, 800):  # held at 25 m: later and later, not moving
+        ex.update(t * NS, (25.0, 0.0), 300.0, True)
+    assert calls == []
+    upd = ex.update(830 * NS, (30.0, 0.0), 300.0, True)  # moving again, 600 s late
+    assert upd.new_plan is not None and ex.replans == 1
+    assert calls[0][3] == 0  # the next goal is still the first
+    assert ex.update(840 * NS, (30.5, 0.0), 300.0, False).new_plan is None  # on its new plan
+
+
+def test_unreachable_goal_is_a_fault_not_a_crash() -> None:
+    def replanner(xy, t_ns, wh, goal):  # type: ignore[no-untyped-def]
+        raise InfeasiblePlan("goal 1 cannot be reached")
+
+    ex = MissionExecutive(_plan(), replanner, ExecutiveConfig(lateness_s=60.0))
+    ex.update(10 * NS, (1.0, 0.0), 300.0, True)
+    upd = ex.update(500 * NS, (40.0, 0.0), 300.0, True)
+    assert upd.fault is not None and upd.fault.active
+    assert upd.fault.rule.fault == "goal_unreachable"
+    assert ex.update(600 * NS, (45.0, 0.0), 300.0, True).fault is None  # not yet retried
+    retry = ex.update(2400 * NS, (50.0, 0.0), 300.0, True)  # 30 min on: it tries again
+    assert sum("infeasible" in str(r["result"]) for r in ex.replan_log) == 2
+    assert retry.fault is None  # still unreachable: the fault stays raised, not re-raised
+    assert "infeasible" in str(ex.replan_log[-1]["result"])
+
+
+def test_pose_tracker_dead_reckons_through_a_dropout() -> None:
+    pt = PoseTracker(min_baseline_m=5.0)
+    yaw = 0.7  # odom starts at zero heading; map heading of travel is 0.7 rad
+    for s in (0.0, 10.0):
+        pt.on_fix(np.array([5 + s * np.cos(yaw), 2 + s * np.sin(yaw)]), np.array([s, 0.0]))
+    pt.on_odometry(np.array([16.0, 0.0]))  # 6 m more on odometry, no fix
+    x, y = pt.position()  # type: ignore[misc]
+    assert x == pytest.approx(5 + 16 * np.cos(yaw), abs=1e-9)
+    assert y == pytest.approx(2 + 16 * np.sin(yaw), abs=1e-9)
