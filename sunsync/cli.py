@@ -22,7 +22,7 @@ app = typer.Typer(
 )
 mission_app = typer.Typer(help="Run missions.", no_args_is_help=True)
 scenario_app = typer.Typer(help="List and inspect scenarios.", no_args_is_help=True)
-bags_app = typer.Typer(help="Inspect ROS 1 and ROS 2 bags.", no_args_is_help=True)
+bags_app = typer.Typer(help="Inspect and batch-process ROS 1 and ROS 2 bags.", no_args_is_help=True)
 eval_app = typer.Typer(help="Evaluate results against references.", no_args_is_help=True)
 app.add_typer(mission_app, name="mission")
 app.add_typer(scenario_app, name="scenario")
