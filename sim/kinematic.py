@@ -190,12 +190,19 @@ def _follow(
                 v = path_speed[min(idx, n - 2)]
                 tx = path_xy[target, 0] - x
                 ty = path_xy[target, 1] - y
-                alpha = np.arctan2(ty, tx) - yaw
-                dist = max(np.hypot(tx, ty), 1e-6)
-                kappa = 2.0 * np.sin(alpha) / max(dist, lookahead)
-                half = min(abs(kappa) * axle_sep / 2.0, 0.999)
-                desired = np.arctan(kappa * axle_sep / np.sqrt(1.0 - half * half))
-                desired = min(max(desired, -max_axle), max_axle)
+                alpha = (np.arctan2(ty, tx) - yaw + np.pi) % (2.0 * np.pi) - np.pi
+                if np.cos(alpha) < 0.0:
+                    # the target is behind (a route doubling back after a charge faced
+                    # the other way): pure pursuit's sin(alpha) vanishes at alpha = pi,
+                    # which would drive straight away from the route, so turn toward
+                    # the target as tightly as the axle allows
+                    desired = max_axle if alpha >= 0.0 else -max_axle
+                else:
+                    dist = max(np.hypot(tx, ty), 1e-6)
+                    kappa = 2.0 * np.sin(alpha) / max(dist, lookahead)
+                    half = min(abs(kappa) * axle_sep / 2.0, 0.999)
+                    desired = np.arctan(kappa * axle_sep / np.sqrt(1.0 - half * half))
+                    desired = min(max(desired, -max_axle), max_axle)
                 axle += (desired - axle) * (1.0 - np.exp(-dt / tau))
                 shape = np.sqrt(np.cos(axle) ** 2 + np.sin(axle) ** 2 / 4.0)
                 yaw_rate = v * np.sin(axle) / (axle_sep * shape)

@@ -22,14 +22,6 @@ duration_s = 10800.0
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    run=False,
-    reason="not reached yet (2026-12-13, 8-13 min wall on the shared machine): after the 3 h "
-    "hold the battery is ~240 Wh below plan; the replans from it predict more energy than the "
-    "kinematic world's truth delivers (below the 70 Wh reserve within ~1 h, even planning "
-    "with 25 Wh less), later replans loiter to the 48 h horizon, and the circuit is not "
-    "closed within the mission time limit. The small-circuit test below passes.",
-)
 def test_three_hour_delay_is_recovered_by_replanning(tmp_path: Path) -> None:
     path = tmp_path / "delay.toml"
     path.write_text(DELAY)
