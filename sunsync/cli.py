@@ -83,7 +83,7 @@ def mission_run(
     json_out: JsonFlag = False,
 ) -> None:
     """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import BarColumn, TextColumn, TimeRemainingColumn
 
     from sunsync.mission import Fidelity, Planner, run_mission
 
@@ -95,13 +95,12 @@ def mission_run(
             f"unknown --fidelity '{fidelity}' or --planner '{planner}'; choose from "
             f"{[f.value for f in Fidelity]} and {[p.value for p in Planner]}"
         ) from None
-    with Progress(
+    with _progress(
+        json_out,
         TextColumn("[bold]mission[/bold]"),
         BarColumn(),
         TextColumn("{task.fields[hours]}"),
         TimeRemainingColumn(),
-        transient=True,
-        console=None if not json_out else _stderr_console(),
     ) as progress:
         task = progress.add_task("mission", total=1.0, hours="planning")
 
@@ -166,7 +165,7 @@ def mission_sweep(
 ) -> None:
     """Run seeded mission variations (start time, flux, delays, faults) on dask.distributed;
     DIR/summary.json holds every case's outcome. Exit 1 if any case failed."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, TextColumn
 
     from sunsync.datasets.scenarios import load_scenario
     from sunsync.sweep import format_sweep, run_sweep, sweep_cases
@@ -188,12 +187,11 @@ def mission_sweep(
         vary_start,
         [f.strip() for f in faults.split(",") if f.strip()],
     )
-    with Progress(
+    with _progress(
+        json_out,
         TextColumn("[bold]sweep[/bold]"),
         BarColumn(),
         MofNCompleteColumn(),
-        transient=True,
-        console=None if not json_out else _stderr_console(),
     ) as progress:
         task = progress.add_task("sweep", total=len(cases))
         summary = run_sweep(
@@ -214,6 +212,14 @@ def _stderr_console() -> Any:
     from rich.console import Console
 
     return Console(file=sys.stderr)
+
+
+def _progress(json_out: bool, *columns: Any) -> Any:
+    """A transient rich progress bar; with --json it draws on stderr, so that stdout
+    stays the JSON alone."""
+    from rich.progress import Progress
+
+    return Progress(*columns, transient=True, console=_stderr_console() if json_out else None)
 
 
 @scenario_app.command("list")
@@ -465,17 +471,16 @@ def view(
 ) -> None:
     """Open a recorded mission in rerun: fused and true trajectories, plan, maps, images,
     battery, executive status and autonomy mode on one `mission` timeline."""
-    from rich.progress import Progress, SpinnerColumn, TextColumn
+    from rich.progress import SpinnerColumn, TextColumn
 
     from sunsync.view import view_bag
 
     if not bag.exists():
         raise SunsyncError(f"bag {bag} does not exist; pass a bag folder or file")
-    with Progress(
+    with _progress(
+        json_out,
         SpinnerColumn(),
         TextColumn("reading {task.fields[n]} messages"),
-        transient=True,
-        console=None if not json_out else _stderr_console(),
     ) as progress:
         task = progress.add_task("view", n=0)
         result = view_bag(bag, save, spawn, lambda n: progress.update(task, n=n))
@@ -519,16 +524,15 @@ def stereo_tune(
 ) -> None:
     """Tune stereo in rerun (Fig. 12): images, disparity, the cloud coloured by
     traversability, the patch grid as a mesh, per-frame valid fraction and range error."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, TextColumn
 
     from sunsync.stereo_tune import run_tune
 
-    with Progress(
+    with _progress(
+        json_out,
         TextColumn("[bold]stereo tune[/bold]"),
         BarColumn(),
         MofNCompleteColumn(),
-        transient=True,
-        console=None if not json_out else _stderr_console(),
     ) as bar:
 
         def progress(total: int) -> Callable[[], None]:
@@ -575,20 +579,19 @@ def sim_drive_command(
 ) -> None:
     """Drive a fixed arc in the physics world with the steering controller in the loop;
     record DIR/bag and write DIR/summary.json (with the track's fitted error or radius)."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import BarColumn, TextColumn, TimeRemainingColumn
 
     from sunsync.datasets.scenarios import load_scenario
     from sunsync.sim_drive import check_command, sim_drive
 
     sc = load_scenario(scenario)
     check_command(sc, arc_radius_m, speed_mps, duration_s)
-    with Progress(
+    with _progress(
+        json_out,
         TextColumn("driving"),
         BarColumn(),
         TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
         TimeRemainingColumn(),
-        transient=True,
-        console=None if not json_out else _stderr_console(),
     ) as progress:
         task = progress.add_task("drive", total=duration_s)
         summary = sim_drive(
@@ -638,19 +641,18 @@ def nav_course_command(
     """Drive seeded obstacle courses (section 3.4) with the closed loop: rendered stereo,
     perception, fused pose, D* and arcs, steering controller, laser bumper; write
     DIR/summary.json (reached, collisions, heading error, compute per cycle)."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import BarColumn, TextColumn, TimeRemainingColumn
     from rich.table import Table
 
     from sunsync.nav_course import CourseSpec, format_rows, nav_course
 
     spec = CourseSpec(density_fraction, length_m, scenario=scenario)
-    with Progress(
+    with _progress(
+        json_out,
         TextColumn("{task.description}"),
         BarColumn(),
         TextColumn("{task.percentage:>3.0f}%"),
         TimeRemainingColumn(),
-        transient=True,
-        console=None if not json_out else _stderr_console(),
     ) as progress:
         task = progress.add_task("courses", total=float(seeds))
         summary = nav_course(
