@@ -36,9 +36,9 @@ from sunsync.datasets.errors import SunsyncError
 from sunsync.datasets.injection import Delay, Fault, FaultKind, Timeline
 from sunsync.datasets.scenarios import Scenario, load_scenario
 from sunsync.outputs import write_json_atomic
+from sunsync.planning.tempest import TempestConfig
 
 FAULT_DURATION_S = 60.0
-ONE_STEP_WINDOW_S = 120.0  # TEMPEST's time step (TempestConfig.dt_s): a start fixed to one step
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ class SweepCase:
                 mission,
                 start_window_open_ns=mission.start_window_open_ns
                 + round(self.start_offset_h * 3600e9),
-                start_window_s=ONE_STEP_WINDOW_S,
+                start_window_s=TempestConfig().dt_s,  # one TEMPEST step: a fixed start
             )
         return dataclasses.replace(base, true=true, mission=mission)
 
