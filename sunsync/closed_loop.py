@@ -82,10 +82,10 @@ from sunsync.sim.physics_sensors import (
 from sunsync.sim.physics_world import PhysicsWorld, WorldState
 from sunsync.sim.rocks import Rocks
 from sunsync.sim.tiles import TileSpec
+from sunsync.sim.world_stereo import WorldStereo
 from sunsync.sim_drive import (
     GNSS_ANTENNA_M,
     WheelOdometry,
-    _Stereo,
     state_records,
     static_transforms,
 )
@@ -295,7 +295,7 @@ class ClosedLoop:
         self.sensors = PhysicsSensors(sensor_cfg, frame, sensor_rng, self.world.t_ns)
         self.odometry = WheelOdometry(geom)
         self.pose = FusedPose(frame, {"gnss": Extrinsic(GNSS_ANTENNA_M)})
-        self.camera = _Stereo(self.world, self.cfg.stereo_size_px, seed)
+        self.camera = WorldStereo(self.world, self.cfg.stereo_size_px, seed)
         self.T_axle_left = T_mast_cameras(self.camera.rig)[0]
         self.T_axle_laser = T_front_axle_laser(self.world.laser.pitch_down_rad)
         self.pipeline: StereoPipeline | None = None

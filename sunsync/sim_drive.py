@@ -47,6 +47,7 @@ from sunsync.sim.physics_sensors import (
 )
 from sunsync.sim.physics_world import PhysicsWorld, WorldState
 from sunsync.sim.tiles import TileSpec
+from sunsync.sim.world_stereo import WorldStereo
 
 FloatArray = NDArray[np.float64]
 Records = list[tuple[str, object]]
@@ -174,43 +175,6 @@ def state_records(world: PhysicsWorld, s: WorldState, odom: Odometry | None) -> 
     return out
 
 
-class _Stereo:
-    """The stereo pair over a ray-casting scene of the loaded tiles, rebuilt when the
-    tiles change (sim.camera and sim.raycast)."""
-
-    def __init__(self, world: PhysicsWorld, size_px: tuple[int, int], seed: int) -> None:
-        from sunsync.sim.camera import StereoRig
-        from sunsync.sim.texture import ProceduralTexture
-
-        self.world = world
-        self.rig = StereoRig(width_px=size_px[0], height_px=size_px[1])
-        rng = np.random.default_rng([seed, 7])
-        self.texture = ProceduralTexture.seeded(rng)
-        self.rng = rng
-        self.loads = -1
-        self.renderer: Any = None
-
-    def records(self, t_ns: int, sun_enu: FloatArray) -> Records:
-        from sunsync.sim.camera import StereoRenderer
-        from sunsync.sim.raycast import WorldScene, rock_meshes
-
-        w = self.world
-        if w.tiles.loads != self.loads:
-            keys = np.array(sorted(w.tiles.tiles))
-            size = w.tile_spec.tile_size_m
-            centre = ((keys[:, 0].mean() + 0.5) * size, (keys[:, 1].mean() + 0.5) * size)
-            span = (float(np.ptp(keys[:, 0])) + 1) * size
-            ground = w.heightmap(centre, span)
-            scene = WorldScene.build(ground, rock_meshes(w.rocks))
-            self.renderer = StereoRenderer(scene, self.rig, self.texture, self.rng)
-            self.loads = w.tiles.loads
-        pos, R = w.link_pose(w.rover.front_axle_link)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, pos
-        recs, _ = self.renderer.records(t_ns, T, sun_enu)
-        return list(recs)
-
-
 def run_drive(
     scenario: Scenario,
     legs: Sequence[DriveLeg],
@@ -270,7 +234,7 @@ def _drive(
     config = PhysicsSensorConfig.from_scenario(scenario, gnss_antenna_xyz_m=GNSS_ANTENNA_M)
     sensors = PhysicsSensors(config, frame, sensor_rng, world.t_ns)
     odometry = WheelOdometry(geom)
-    stereo = _Stereo(world, opts.stereo_size_px, seed) if opts.stereo_rate_hz > 0 else None
+    stereo = WorldStereo(world, opts.stereo_size_px, seed) if opts.stereo_rate_hz > 0 else None
     power = _power_truth(scenario, world.t_ns, legs) if opts.power else None
     sun_enu = np.array([0.5, -0.5, 0.3]) / np.linalg.norm([0.5, -0.5, 0.3])  # fixed, for images
     control_dt = 1.0 / ctl.rate_hz
