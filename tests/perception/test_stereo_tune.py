@@ -73,7 +73,7 @@ def test_bag_source_with_pose_and_true_depth(tmp_path: Path) -> None:
     from sunsync.datasets.bags import PROFILES, BagWriter
     from sunsync.datasets.records import Image, ImageEncoding, TfMessage, TransformStamped
 
-    from sunsync.stereo_tune import LEVEL_CAMERA, pinhole_pair
+    from sunsync.stereo_sources import LEVEL_CAMERA, pinhole_pair
 
     lp, rp = ground_pair(tmp_path)
     left, right = (cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in (lp, rp))
@@ -136,7 +136,7 @@ def test_watch_reruns_when_the_params_file_changes(tmp_path: Path) -> None:
 def test_middlebury_calib_scales_to_the_quarter_size_pair(tmp_path: Path) -> None:
     """motorcycle's calib.txt (full size, 2964 px) read for skimage's 741 px pair gives
     the values shared/data/README.md lists: f 994.978 px, doffs 31.086 px, 193.001 mm."""
-    from sunsync.stereo_tune import middlebury_calib
+    from sunsync.stereo_sources import middlebury_calib
 
     calib = tmp_path / "calib.txt"
     calib.write_text(
