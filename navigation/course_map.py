@@ -17,6 +17,12 @@ the raw map instead priced the worst cell under the body on the arc but only the
 centre cell on D*'s path, so the shortest arc always won and the rover weaved. The
 grown grid is refreshed only around the cells that changed.
 
+Beyond the grown walls a clearance cost falls linearly from `clearance_cost` at the
+wall to nothing `clearance_m` away (assumed, like a costmap's inflation decay): D*'s
+paths then run down the middle of gaps and keep off walls, so that the rover, which
+turns no tighter than 2.5 m, meets them with room to swerve; on the bare grown grid
+the optimal path grazed every wall and the arcs that followed it ran into dead ends.
+
 A cell counts as impassable only once its certainty reaches `impassable_certainty`;
 below, it costs `doubtful_cost` (finite), blended toward free terrain by its
 certainty, and that cost is grown by the half-width too (so that the rover gives a
@@ -32,7 +38,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import maximum_filter
+from scipy.ndimage import distance_transform_edt, maximum_filter
 from sunsync.navigation.arcs import LocalMap
 from sunsync.perception.traversability import TraversabilityMap
 
@@ -52,8 +58,12 @@ class CourseGrid:
         inflate_m: float,
         impassable_certainty: float = 0.0,
         doubtful_cost: float = math.inf,
+        clearance_m: float = 0.0,
+        clearance_cost: float = 0.0,
     ) -> None:
         self.origin_xy_m = origin_xy_m
+        self.clearance_m = clearance_m
+        self.clearance_cost = clearance_cost
         self.impassable_certainty = impassable_certainty
         self.doubtful_cost = doubtful_cost
         self.cell_m = cell_m
@@ -66,6 +76,7 @@ class CourseGrid:
         offs = np.arange(-k, k + 1)
         self._disc = np.hypot(*np.meshgrid(offs, offs, indexing="ij")) * cell_m <= inflate_m
         self._k = k
+        self._k_clear = math.ceil(clearance_m / cell_m) if clearance_cost > 0 else 0
 
     @classmethod
     def spanning(
@@ -77,6 +88,8 @@ class CourseGrid:
         inflate_m: float,
         impassable_certainty: float = 0.0,
         doubtful_cost: float = math.inf,
+        clearance_m: float = 0.0,
+        clearance_cost: float = 0.0,
     ) -> CourseGrid:
         """The grid over the points' bounding box grown by `margin_m`."""
         p = np.asarray(points_xy_m, dtype=np.float64).reshape(-1, 2)
@@ -85,7 +98,15 @@ class CourseGrid:
         cols, rows = (int(v) for v in hi - lo)
         origin = (float(lo[0] * cell_m), float(lo[1] * cell_m))
         return cls(
-            origin, (rows, cols), cell_m, c_min, inflate_m, impassable_certainty, doubtful_cost
+            origin,
+            (rows, cols),
+            cell_m,
+            c_min,
+            inflate_m,
+            impassable_certainty,
+            doubtful_cost,
+            clearance_m,
+            clearance_cost,
         )
 
     @property
@@ -157,18 +178,24 @@ class CourseGrid:
         return np.where(self.laser_blocked[rows, cols], np.inf, local.effective_cost())
 
     def _refresh(self, r0: int, r1: int, c0: int, c1: int) -> None:
-        """Recompute the grown cost of the cells within reach of rows r0:r1, cols c0:c1."""
-        k, (rows, cols) = self._k, self.shape
-        a0, a1 = max(r0 - k, 0), min(r1 + k, rows)  # cells whose value may change
-        b0, b1 = max(c0 - k, 0), min(c1 + k, cols)
-        s0, s1 = max(a0 - k, 0), min(a1 + k, rows)  # the cells they read
-        t0, t1 = max(b0 - k, 0), min(b1 + k, cols)
+        """Recompute the grown cost of the cells within reach of rows r0:r1, cols c0:c1:
+        a change moves walls up to the growth radius away, and clearance costs up to
+        the clearance beyond those."""
+        k, kc, (rows, cols) = self._k, self._k_clear, self.shape
+        a0, a1 = max(r0 - k - kc, 0), min(r1 + k + kc, rows)  # cells whose value may change
+        b0, b1 = max(c0 - k - kc, 0), min(c1 + k + kc, cols)
+        s0, s1 = max(a0 - kc - k, 0), min(a1 + kc + k, rows)  # the cells they read
+        t0, t1 = max(b0 - kc - k, 0), min(b1 + kc + k, cols)
         rs, cs = slice(s0, s1), slice(t0, t1)
         eff = self._effective(rs, cs)
         near = maximum_filter(np.isinf(eff), footprint=self._disc, mode="constant", cval=False)
         doubt = np.where(self._doubtful(rs, cs), eff, self.c_min)
         doubt_near = maximum_filter(doubt, footprint=self._disc, mode="nearest")
-        grown = np.where(near, np.inf, np.maximum(eff, doubt_near))
+        grown = np.maximum(eff, doubt_near)
+        if kc and near.any():
+            wall_m = distance_transform_edt(~near, sampling=self.cell_m)
+            grown += self.clearance_cost * np.clip(1.0 - wall_m / self.clearance_m, 0.0, 1.0)
+        grown = np.where(near, np.inf, grown)
         self.cspace[a0:a1, b0:b1] = grown[a0 - s0 : a1 - s0, b0 - t0 : b1 - t0]
 
     def local_map(self, goal_xy_m: tuple[float, float], goal_radius_m: float) -> LocalMap:

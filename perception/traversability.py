@@ -53,7 +53,11 @@ class TraversabilityParams:
     size_m: float = 24.0
     max_slope_rad: float = math.radians(15.0)  # section 2.9.1
     max_step_m: float = 0.20  # section 2.1: surmounts obstacles up to 20 cm
-    step_std_per_height: float = 0.4  # assumed: cell height std of a step, per its height
+    # assumed: cell height std of a step, per its height (0.5 at most, a step across half a
+    # cell). 0.4 flagged rocks under 20 cm as walls: in the obstacle courses a quarter of
+    # the impassable cells were passable rocks; 0.5 drops benchmarks/perception's
+    # recall_impassable to 0.95; 0.45 keeps it at 0.993
+    step_std_per_height: float = 0.45
     max_roughness_m: float = 0.08  # assumed: RMS plane residual that still rolls smoothly
     moderate_above: float = 0.5  # Fig. 12's light grey from here to 1
     min_points: int = 20

@@ -4,12 +4,18 @@ a given fraction of a corridor from start to goal, added to the physics world.
 Section 3.4 measures obstacle density as "the area the robot drove through [that]
 was impassable": 6.9 % on average, up to 30 %. Here the obstacles are `sim.rocks`
 boulders (0.6 m to 2 m across, 0.3 m to 1 m tall: taller than the 20 cm the rover
-surmounts, section 2.1, so any wheel contact is a collision), at uniform random
-positions in the corridor (a Poisson process). Overlapping discs of mean area a at
-density n cover 1 - exp(-n a) of the ground, so n = -ln(1 - D) / a covers D in
-expectation; `covered_fraction` measures the realised fraction on a fine raster.
-Start and goal keep a clear disc so that the rover is not dropped onto a rock and
-the goal can be reached.
+surmounts, section 2.1, so any wheel contact is a collision) gathered in boulder
+fields: discs of `FIELD_RADIUS_M` at uniform random centres (a Poisson cluster
+process), each filled with boulders to about `FIELD_FILL` of its area. Section 2.9
+describes the terrain as "impassable gullies interspersed at low density" with
+"boulders sparsely distributed", and Fig. 24's detected hazards are circles metres
+across; the same coverage scattered as single boulders (one per ~6 m^2 at 6.9 %)
+leaves gaps under the 1.8 m rover's width everywhere, a field that section 3.1's
+simulation ("one obstacle per 10 m^2") and the paper's courses were not. Fields are
+added one at a time until the realised boulder coverage (`covered_fraction`, on a fine
+raster) reaches the asked fraction, so the figure is measured, not expected. Start and
+goal keep a clear disc so that the rover is not dropped onto a rock and the goal can
+be reached.
 
 The world's tiles scatter their own small rocks (under 20 cm, `sim.tiles`); the
 course rocks join each tile's set (`add_course_rocks`), so that they are bodies,
@@ -32,6 +38,9 @@ from sunsync.sim.tiles import TileSpec
 
 FloatArray = NDArray[np.float64]
 MEAN_SAMPLE = 20000  # diameters drawn to estimate the mean footprint (fixed seed)
+FIELD_RADIUS_M = (1.0, 3.0)  # boulder-field radii, uniform (assumed: Fig. 24's hazard circles)
+FIELD_FILL = 0.5  # fraction of a field's area its boulders cover, in expectation (assumed)
+COVERAGE_CELL_M = 0.1  # raster on which the realised coverage is measured
 
 
 def mean_footprint_m2(span_m: tuple[float, float] = BOULDER_DIAMETER_M) -> float:
@@ -61,17 +70,50 @@ def course_rocks(
     clear_xy_m: FloatArray,
     clear_radius_m: float,
 ) -> Rocks:
-    """Boulders over `ground`'s extent covering `density_fraction` of it in expectation,
-    none whose footprint meets a disc of `clear_radius_m` about any of `clear_xy_m`."""
+    """Boulder fields over `ground`'s extent until their boulders cover at least
+    `density_fraction` of it, none whose footprint meets a disc of `clear_radius_m`
+    about any of `clear_xy_m`."""
     if not 0.0 <= density_fraction < 1.0:
         raise ValueError(f"density_fraction={density_fraction} must be in [0, 1)")
-    per_m2 = -math.log1p(-density_fraction) / mean_footprint_m2()
-    rocks = scatter_rocks(ground, rng, per_m2, boulder_fraction=1.0)
-    keep = np.ones(len(rocks), dtype=np.bool_)
+    xmin, xmax, ymin, ymax = ground.extent_xy_m
+    origin, size = (xmin, ymin), (xmax - xmin, ymax - ymin)
+    per_m2 = -math.log1p(-FIELD_FILL) / mean_footprint_m2()
+    pool = scatter_rocks(ground, rng, per_m2, boulder_fraction=1.0)
+    keep = np.ones(len(pool), dtype=np.bool_)
     for xy in np.asarray(clear_xy_m, dtype=np.float64).reshape(-1, 2):
-        gap = np.hypot(*(rocks.centres_m[:, :2] - xy).T)
-        keep &= gap > clear_radius_m + rocks.radii_m
-    return rocks.subset(np.flatnonzero(keep))
+        gap = np.hypot(*(pool.centres_m[:, :2] - xy).T)
+        keep &= gap > clear_radius_m + pool.radii_m
+    pool = pool.subset(np.flatnonzero(keep))
+    if density_fraction == 0.0 or len(pool) == 0:
+        return pool.subset(np.zeros(0, dtype=np.intp))
+    # enough fields to cover the corridor several times over; the search takes a prefix
+    mean_area = math.pi * float(np.mean(np.square(FIELD_RADIUS_M)))
+    n_fields = max(int(8 * size[0] * size[1] / mean_area), 1)
+    centres = np.column_stack(
+        [rng.uniform(xmin, xmax, n_fields), rng.uniform(ymin, ymax, n_fields)]
+    )
+    radii = rng.uniform(*FIELD_RADIUS_M, n_fields)
+    # the first field each pool boulder falls in (n_fields where none)
+    inside = (
+        np.hypot(
+            pool.centres_m[:, None, 0] - centres[None, :, 0],
+            pool.centres_m[:, None, 1] - centres[None, :, 1],
+        )
+        <= radii[None, :]
+    )
+    first = np.where(inside.any(axis=1), inside.argmax(axis=1), n_fields)
+
+    def with_fields(k: int) -> Rocks:
+        return pool.subset(np.flatnonzero(first < k))
+
+    lo, hi = 0, n_fields  # the fewest fields whose boulders cover the fraction
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if covered_fraction(with_fields(mid), origin, size, COVERAGE_CELL_M) >= density_fraction:
+            hi = mid
+        else:
+            lo = mid + 1
+    return with_fields(lo)
 
 
 def covered_fraction(

@@ -31,16 +31,21 @@ from typing import Any
 import numpy as np
 
 from sunsync.closed_loop import ClosedLoopConfig, ClosedLoopResult, run_closed_loop
-from sunsync.course_rocks import corridor_ground, course_rocks, covered_fraction
+from sunsync.course_rocks import (
+    COVERAGE_CELL_M,
+    corridor_ground,
+    course_rocks,
+    covered_fraction,
+)
 from sunsync.datasets.errors import SunsyncError
 from sunsync.datasets.scenarios import Scenario, load_scenario, load_terrain
 from sunsync.outputs import write_json_atomic
 from sunsync.sim.rocks import Rocks
 
 # around start and goal: room to turn on a 2.5 m arc with the body's 1.3 m overhang and
-# the 1.05 m grown half-width (assumed; 3 m left the rover walled in at the start)
-CLEAR_RADIUS_M = 6.0
-COVERAGE_CELL_M = 0.1  # raster of the realised obstacle coverage
+# the 1.05 m grown half-width (assumed; at 3 m and 6 m the rover met a boulder field
+# within its first few metres, with no room to turn)
+CLEAR_RADIUS_M = 8.0
 
 
 @dataclass(frozen=True)

@@ -153,3 +153,26 @@ def test_course_density_out_of_range_is_refused(density: float) -> None:
 
     with pytest.raises(SunsyncError, match="density-fraction"):
         CourseSpec(density)
+
+
+def test_course_grid_clearance_cost_against_a_slow_reference() -> None:
+    p = TraversabilityParams(size_m=6.0)
+    trav = TraversabilityMap(p, (3.1, 2.2))
+    rng = np.random.default_rng(5)
+    trav.certainty = np.ones(trav.shape)
+    trav.step_m = np.where(rng.random(trav.shape) < 0.02, 1.0, 0.0)  # a few impassable
+    args = (np.array([[0.0, 0.0], [10.0, 5.0]]), 1.0, p.cell_m, 1.0, 0.6)
+    plain = CourseGrid.spanning(*args)
+    grid = CourseGrid.spanning(*args, clearance_m=1.0, clearance_cost=3.0)
+    plain.paste(trav)
+    grid.paste(trav)
+    base = plain.local_map((-50.0, -50.0), 0.5).effective_cost()
+    got = grid.local_map((-50.0, -50.0), 0.5).effective_cost()
+    walls = np.argwhere(np.isinf(base))
+    assert walls.size  # the draw has walls to keep off
+    want = base.copy()
+    for r, c in np.argwhere(np.isfinite(base)):  # slow reference, cell by cell
+        d_m = np.hypot(*(walls - (r, c)).T).min() * p.cell_m
+        want[r, c] += 3.0 * max(0.0, 1.0 - d_m / 1.0)
+    assert np.array_equal(np.isinf(got), np.isinf(want))  # clearance never makes walls
+    assert np.allclose(got[np.isfinite(got)], want[np.isfinite(want)], rtol=0, atol=1e-9)

@@ -5,8 +5,16 @@ commanded arcs exactly: it reaches the goal around a wall without touching it.""
 import math
 
 import numpy as np
-from sunsync.navigation.arcs import ArcSet, Footprint, LocalMap, arc_poses
-from sunsync.navigation.cycle import CYCLE_HZ, Pose2D, navigation_cycle
+from sunsync.datasets.records import CmdArc
+from sunsync.navigation.arcs import ArcSet, Footprint, LocalMap, arc_costs, arc_poses
+from sunsync.navigation.cycle import (
+    CYCLE_HZ,
+    LOOKAHEAD_M,
+    SWITCH_COST,
+    Pose2D,
+    navigation_cycle,
+    reverse_for_way_on,
+)
 from sunsync.navigation.dstar import DStarLite
 
 CELL_M = 0.4
@@ -64,3 +72,83 @@ def test_blocked_on_every_side_commands_a_stop() -> None:
     res = navigation_cycle(Pose2D(0, 0.0, 0.0, 0.0), local, dstar, ArcSet.default(), FOOT, 0.3)
     assert res.arc_index == -1
     assert res.command.speed_mps == 0.0
+
+
+def _dstar_for(local: LocalMap, goal_xy: tuple[float, float], start: Pose2D) -> DStarLite:
+    goal_cell = (int(goal_xy[1] / CELL_M), int(goal_xy[0] / CELL_M))
+    start_cell = (int(start.y_m / CELL_M), int(start.x_m / CELL_M))
+    return DStarLite(local.effective_cost(), goal_cell, start_cell, cell_size_m=CELL_M, c_min=1.0)
+
+
+def test_an_arc_that_ends_facing_a_wall_loses_to_one_that_leaves_a_way_on() -> None:
+    # a wall 4.5 m ahead across the whole width but for a gap far to the left: the
+    # short straight arc ends 3 m from the wall, where no 2.5 m turn clears it
+    n = 100
+    cost = np.ones((n, n))
+    yy, xx = np.mgrid[0:n, 0:n] * CELL_M
+    cost[(np.abs(xx - 10.0) < 0.4) & (yy < 32.0)] = np.inf
+    local = LocalMap(cost, np.ones((n, n)), (0.0, 0.0), CELL_M)
+    start = Pose2D(0, 5.5, 20.0, 0.0)
+    arcs = ArcSet.default(lengths_m=(1.5, 3.0))
+    foot = Footprint(2.8, 0.0)
+    longer = ArcSet(arcs.curvature_1pm, arcs.length_m + LOOKAHEAD_M)
+    cost_on, _ = arc_costs(local, start.x_m, start.y_m, start.yaw_rad, longer, foot)
+    dstar = _dstar_for(local, (30.0, 20.0), start)
+    res = navigation_cycle(start, local, dstar, arcs, foot, 0.3, latency_s=0.0)
+    assert res.arc_index >= 0
+    assert np.isfinite(cost_on[res.arc_index])  # the chosen arc leaves a way on
+    # boxed in closer (no arc leaves a way on), any free arc still counts
+    near = Pose2D(0, 10.0 - 0.4 - 1.4 - 0.8, 20.0, 0.0)  # the nose 0.8 m off the wall
+    short = ArcSet.default(lengths_m=(0.5, 1.5))
+    longer = ArcSet(short.curvature_1pm, short.length_m + LOOKAHEAD_M)
+    cost_near, _ = arc_costs(local, near.x_m, near.y_m, near.yaw_rad, longer, foot)
+    assert not np.isfinite(cost_near).any()
+    res = navigation_cycle(near, local, _dstar_for(local, (30.0, 20.0), near), short, foot, 0.3)
+    assert res.arc_index >= 0 and np.isfinite(res.arc_cost[res.arc_index])
+
+
+def test_switching_curvature_costs_and_holds_a_symmetric_choice() -> None:
+    # an obstacle dead ahead on the centre line: both ways round cost the same, so the
+    # command being executed decides, and a change of side pays the switch cost
+    n = 100
+    cost = np.ones((n, n))
+    yy, xx = np.mgrid[0:n, 0:n] * CELL_M
+    cost[np.hypot(xx - 16.0, yy - 20.0) < 1.5] = np.inf
+    local = LocalMap(cost, np.ones((n, n)), (0.0, 0.0), CELL_M)
+    start = Pose2D(0, 5.0, 20.0 + CELL_M / 2, 0.0)
+    arcs = ArcSet.default()
+    for k in (0.2, -0.2):
+        current = CmdArc(0, "base_link", 0.3, 0.3 * k)
+        dstar = _dstar_for(local, (30.0, 20.0 + CELL_M / 2), start)
+        res = navigation_cycle(start, local, dstar, arcs, FOOT, 0.3, current, latency_s=0.0)
+        assert np.sign(arcs.curvature_1pm[res.arc_index]) == np.sign(k)
+        free = navigation_cycle(start, local, dstar, arcs, FOOT, 0.3, current, 0.0, switch_cost=0)
+        change = np.abs(arcs.curvature_1pm - k)
+        assert np.allclose(res.totals - free.totals, SWITCH_COST * change, rtol=0, atol=1e-9)
+
+
+def test_reverse_for_way_on_backs_out_just_far_enough() -> None:
+    # a wall 1 m ahead of the body's nose, open behind: some reverse frees a turn;
+    # a wall behind as well (1 m back) leaves none
+    n = 100
+    cost = np.ones((n, n))
+    xx = np.mgrid[0:n, 0:n][1] * CELL_M
+    cost[np.abs(xx - 22.0) < 0.4] = np.inf
+    local = LocalMap(cost, np.ones((n, n)), (0.0, 0.0), CELL_M)
+    foot = Footprint(2.8, 0.0)
+    pose = Pose2D(0, 20.0 - 1.4 - 1.0, 20.0, 0.0)
+    arcs = ArcSet.default(lengths_m=(1.5, 3.0))
+    got = reverse_for_way_on(local, pose, arcs, foot, max_m=6.0)
+    assert got is not None and 0.0 < got <= 6.0
+    # slow reference: the first half-metre step from which an arc leaves a way on
+    longer = ArcSet(arcs.curvature_1pm, arcs.length_m + LOOKAHEAD_M)
+    want = next(
+        d
+        for d in np.arange(0.5, 6.01, 0.5)
+        if np.isfinite(arc_costs(local, pose.x_m - d, pose.y_m, 0.0, longer, foot)[0]).any()
+    )
+    assert math.isclose(got, float(want))
+    boxed = cost.copy()
+    boxed[np.abs(xx - (pose.x_m - 1.4 - 1.0)) < 0.4] = np.inf
+    walled = LocalMap(boxed, np.ones((n, n)), (0.0, 0.0), CELL_M)
+    assert reverse_for_way_on(walled, pose, arcs, foot, max_m=6.0) is None
