@@ -4,10 +4,11 @@ Table 4) and the simulator's speed and memory.
     PYTHONSAFEPATH=1 .venv/bin/python benchmarks/sim.py [--json] [--quick]
 
 Characterisation (terrain like the paper's: compacted soil, rocks under 20 cm):
-Table 4's eight arc transitions at 0.3 m/s; straight drives (dGPS track about its
-fitted line, several seeds); arcs of 2.5-20 m radius for one circle (radius
+Table 4's eight arc transitions at 0.3 m/s, four independent sets; straight drives
+(dGPS track about its fitted line, several seeds); arcs of 2.5-20 m radius for one circle (radius
 fitted to the dGPS track). Performance: a fixed command with the laser at 5 Hz,
-with and without stereo at 1.5 Hz (320 x 240 and 640 x 480); parked (power
+with and without stereo at 1.5 Hz (320 x 240 and 640 x 480; the pair renders in a
+worker process, `sim.stereo_worker`, overlapping the physics); parked (power
 integration only); peak RSS and its slope over a drive across tiles.
 """
 
@@ -37,10 +38,20 @@ def rss_mib() -> float:
 
 
 def characterisation(quick: bool) -> dict[str, Any]:
+    """Table 4 is driven as four independent sets of its eight transitions (world seeds
+    1-8: each set drives its two sequences on seeds s and s + 1), as the straight
+    drives use four seeds: one set's mean hangs on whether a rock knocks a front wheel
+    during a transition (seed 1: one transition 8.8 deg off, the set's mean 1.31 deg)."""
     sc = load_scenario("devon-2001")
-    tr = steering_transitions(sc, 1, leg_s=20.0)
+    sets = (1,) if quick else TRANSITION_SEEDS
+    per_set = [steering_transitions(sc, s, leg_s=20.0) for s in sets]
+    tr = [t for transitions in per_set for t in transitions]
     taus = [t.fit.time_constant_s for t in tr]
     errs = [float(np.degrees(t.steady_state_error_rad)) for t in tr]
+    set_errs = [
+        float(np.mean([np.degrees(t.steady_state_error_rad) for t in transitions]))
+        for transitions in per_set
+    ]
     seeds = (1, 2) if quick else (1, 2, 3, 4)
     straight = [float(100 * straight_track_errors_m(sc, s, 90.0).mean()) for s in seeds]
     radii = (2.5, -5.0) if quick else (2.5, -2.5, 5.0, -5.0, 10.0, -10.0, 20.0, -20.0)
@@ -50,12 +61,18 @@ def characterisation(quick: bool) -> dict[str, Any]:
         "time_constant_s_mean": float(np.mean(taus)),
         "steady_state_errors_deg": errs,
         "steady_state_error_deg": float(np.mean(errs)),
+        "steady_state_error_deg_median": float(np.median(errs)),
+        "transition_seeds": list(sets),
+        "steady_state_error_deg_per_set": set_errs,
         "straight_track_error_cm_per_seed": straight,
         "straight_track_error_cm_mean": float(np.mean(straight)),
         "arc_radii_m": list(radii),
         "arc_radius_errors_pct": [float(e) for e in arcs],
         "arc_radius_error_pct_mean": float(np.mean(np.abs(arcs))),
     }
+
+
+TRANSITION_SEEDS = (1, 3, 5, 7)
 
 
 def drive_factor(duration_s: float, stereo_px: tuple[int, int] | None) -> tuple[float, list[float]]:
@@ -109,8 +126,14 @@ def memory_slope(duration_s: float) -> dict[str, float]:
     m = np.array([s[1] for s in samples])
     late = t > min(120.0, duration_s / 2)
     slope = float(np.polyfit(t[late] * 0.3 / 1000.0, m[late], 1)[0]) if late.sum() > 3 else 0.0
+    peak = float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+    worker = float(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0)
     return {
-        "peak_rss_mib": float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0),
+        "peak_rss_mib": peak,
+        # the stereo worker processes of the drives above (the largest one's peak), and
+        # the bound on a drive's total: this process's peak plus that worker's
+        "peak_rss_mib_stereo_worker": worker,
+        "peak_rss_mib_with_worker": peak + worker,
         "rss_slope_mib_per_km": slope,
         "memory_drive_m": duration_s * 0.3,
         "memory_drive_tiles_loaded": float(trace.tile_loads),
@@ -152,6 +175,7 @@ def main() -> None:
         ("drive x real time (laser only)", "-", result["drive_realtime_factor_laser_only"]),
         ("parked x real time", ">= 1000", result["parked_realtime_factor"]),
         ("peak RSS (MiB)", "<= 3072", result["peak_rss_mib"]),
+        ("peak RSS + stereo worker's (MiB)", "<= 3072", result["peak_rss_mib_with_worker"]),
         ("RSS slope (MiB/km)", "~0", result["rss_slope_mib_per_km"]),
         ("stereo pair 640x480 (ms)", "report", result["stereo_render_ms"]),
     ]

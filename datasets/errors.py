@@ -71,3 +71,7 @@ class OperatorCommandError(SunsyncError):
 
 class DriveCommandError(SunsyncError):
     """A fixed drive command (arc radius, speed, duration) the rover cannot drive."""
+
+
+class StereoWorkerError(SunsyncError):
+    """The stereo renderer's worker process failed or exited."""

@@ -359,13 +359,7 @@ class PhysicsWorld:
     def heightmap(self, centre_xy_m: tuple[float, float], size_m: float) -> Dem:
         """The true ground (without rocks) on the physics grid, a square of
         `size_m` about `centre_xy_m`; the same heights the heightfield tiles hold."""
-        c = self.tile_spec.cell_size_m
-        n = max(round(size_m / c), 1) + 1
-        i0 = np.floor((centre_xy_m[0] - size_m / 2) / c)
-        j0 = np.floor((centre_xy_m[1] - size_m / 2) / c)
-        return refine_ground(
-            self.dem, (float(i0 * c), float(j0 * c)), (n, n), c, self.seed, self.tile_spec.detail
-        )
+        return ground_square(self.dem, self.tile_spec, self.seed, centre_xy_m, size_m)
 
     def export_heightmap(self, path: str, centre_xy_m: tuple[float, float], size_m: float) -> Dem:
         """`heightmap` written as a GeoTIFF in the map CRS (atomic)."""
@@ -394,6 +388,19 @@ class PhysicsWorld:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def ground_square(
+    dem: Dem, spec: TileSpec, seed: int, centre_xy_m: tuple[float, float], size_m: float
+) -> Dem:
+    """The world's true ground (without rocks) on the physics grid of `spec`, a square
+    of `size_m` about `centre_xy_m`: a pure function of the DEM, the spec and the seed,
+    so another process holding them computes the same heights."""
+    c = spec.cell_size_m
+    n = max(round(size_m / c), 1) + 1
+    i0 = np.floor((centre_xy_m[0] - size_m / 2) / c)
+    j0 = np.floor((centre_xy_m[1] - size_m / 2) / c)
+    return refine_ground(dem, (float(i0 * c), float(j0 * c)), (n, n), c, seed, spec.detail)
 
 
 def rpy_from_quat_xyzw(x: float, y: float, z: float, w: float) -> FloatArray:

@@ -28,21 +28,22 @@ SHADOW_OFFSET_M = 2e-3  # shadow rays start this far off the surface (above floa
 
 
 class RockHulls(Protocol):
-    """What `sim.rocks.Rocks` offers: per-rock convex hull vertices in map and their
-    triangles (faces indexing that rock's vertices)."""
+    """What `sim.rocks.Rocks` offers: all rocks' convex hulls as one mesh (stacked
+    vertices in map, triangles indexing them)."""
 
-    @property
-    def hulls_m(self) -> Sequence[FloatArray]: ...
+    def __len__(self) -> int: ...
 
-    def triangles(self, i: int) -> NDArray[np.integer]: ...
+    def mesh(self) -> tuple[FloatArray, NDArray[np.integer]]: ...
 
 
 def rock_meshes(rocks: RockHulls) -> list[Mesh]:
-    """Adapter from the physics world's rocks to plain (vertices, triangles) meshes."""
-    return [
-        (np.asarray(v, dtype=np.float64), np.asarray(rocks.triangles(i)))
-        for i, v in enumerate(rocks.hulls_m)
-    ]
+    """Adapter from the physics world's rocks to plain (vertices, triangles) meshes:
+    one mesh holding every rock (the scene merges its obstacles into one geometry
+    anyway), none when there are no rocks."""
+    if len(rocks) == 0:
+        return []
+    vertices, triangles = rocks.mesh()
+    return [(np.asarray(vertices, dtype=np.float64), np.asarray(triangles))]
 
 
 def dem_mesh(dem: Dem) -> Mesh:

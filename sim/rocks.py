@@ -75,14 +75,26 @@ class Rocks:
     def triangles(self, i: int) -> NDArray[np.intp]:
         """(M, 3) vertex indices into `hulls_m[i]` of its hull's faces, wound
         counter-clockwise seen from outside (outward normals)."""
-        vertices = self.hulls_m[i]
-        hull = ConvexHull(vertices)
-        faces = np.asarray(hull.simplices, dtype=np.intp)
-        a, b, c = (vertices[faces[:, k]] for k in range(3))
-        normal = np.cross(b - a, c - a)
-        inward = np.einsum("ij,ij->i", normal, a - vertices.mean(axis=0)) < 0.0
-        faces[inward] = faces[inward][:, ::-1]
-        return faces
+        return hull_faces(self.hulls_m[i])
+
+    def mesh(self) -> tuple[FloatArray, NDArray[np.intp]]:
+        """All hulls as one mesh: stacked vertices (sum K, 3) in map and outward
+        triangles indexing them, rock by rock in order. A rock's hull is its form
+        under a scale of positive factors, a turn and a shift (`scatter_rocks`), an
+        affine map that keeps the hull's faces and their winding, so the faces are
+        computed once per form and offset per rock (12.5k rocks: ~20 ms, not ~2.6 s)."""
+        if len(self) == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.intp)
+        faces_of = {
+            int(f): hull_faces(self.hulls_m[int(np.argmax(self.form_index == f))])
+            for f in np.unique(self.form_index)
+        }
+        counts = np.array([len(h) for h in self.hulls_m])
+        offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        per_rock = [faces_of[int(f)] for f in self.form_index]
+        n_faces = np.array([len(f) for f in per_rock])
+        triangles = np.concatenate(per_rock) + np.repeat(offsets, n_faces)[:, None]
+        return np.concatenate(self.hulls_m), triangles
 
     def within(self, xy_m: ArrayLike, radius_m: float) -> NDArray[np.intp]:
         """Sorted indices of the rocks whose bounding disc meets the disc of
@@ -121,6 +133,17 @@ class Rocks:
             np.concatenate([p.diameters_m for p in parts]),
             np.concatenate([p.yaws_rad for p in parts]),
         )
+
+
+def hull_faces(vertices_m: FloatArray) -> NDArray[np.intp]:
+    """(M, 3) indices of the convex hull's faces of `vertices_m` (all on the hull),
+    wound counter-clockwise seen from outside (outward normals)."""
+    faces = np.asarray(ConvexHull(vertices_m).simplices, dtype=np.intp)
+    a, b, c = (vertices_m[faces[:, k]] for k in range(3))
+    normal = np.cross(b - a, c - a)
+    inward = np.einsum("ij,ij->i", normal, a - vertices_m.mean(axis=0)) < 0.0
+    faces[inward] = faces[inward][:, ::-1]
+    return faces
 
 
 def empty_rocks() -> Rocks:

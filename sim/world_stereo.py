@@ -4,48 +4,117 @@ posed on the front axle's mast."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sunsync.sim.physics_world import PhysicsWorld
+from sunsync.datasets.terrain import Dem
+from sunsync.sim.physics_world import PhysicsWorld, ground_square
+from sunsync.sim.tiles import TileSpec
 
 FloatArray = NDArray[np.float64]
 Records = list[tuple[str, object]]
 
 
-class WorldStereo:
-    """The stereo pair over a ray-casting scene of the loaded tiles, rebuilt when the
-    tiles change (sim.camera and sim.raycast)."""
+@dataclass(frozen=True)
+class SceneSpec:
+    """What the stereo scene of the loaded tiles is built from: the square the tiles
+    cover (centre, side) and every rock's hull as one mesh (`Rocks.mesh`). Small
+    enough to send to another process; the ground follows from the world's DEM."""
 
-    def __init__(self, world: PhysicsWorld, size_px: tuple[int, int], seed: int) -> None:
+    centre_xy_m: tuple[float, float]
+    size_m: float
+    rock_vertices_m: FloatArray
+    rock_triangles: NDArray[np.intp]
+
+    @classmethod
+    def of(cls, world: PhysicsWorld) -> SceneSpec:
+        keys = np.array(sorted(world.tiles.tiles))
+        size = world.tile_spec.tile_size_m
+        centre = ((keys[:, 0].mean() + 0.5) * size, (keys[:, 1].mean() + 0.5) * size)
+        vertices, triangles = world.rocks.mesh()
+        return cls(
+            (float(centre[0]), float(centre[1])),
+            (float(np.ptp(keys[:, 0])) + 1) * size,
+            vertices,
+            triangles,
+        )
+
+    def build(self, dem: Dem, spec: TileSpec, world_seed: int) -> Any:
+        """The `WorldScene` of the true ground and the rocks."""
+        from sunsync.sim.raycast import Mesh, WorldScene
+
+        ground = ground_square(dem, spec, world_seed, self.centre_xy_m, self.size_m)
+        rocks: list[Mesh] = []
+        if len(self.rock_triangles):
+            rocks.append((self.rock_vertices_m, self.rock_triangles))
+        return WorldScene.build(ground, rocks)
+
+
+class PairRenderer:
+    """The stereo pair of one world (DEM, tile spec and seed) given its scene and the
+    front axle's pose: the renderer and its seeded texture and read noise, so that the
+    same calls give the same images in this process or another."""
+
+    def __init__(
+        self, dem: Dem, spec: TileSpec, world_seed: int, size_px: tuple[int, int], seed: int
+    ) -> None:
         from sunsync.sim.camera import StereoRig
         from sunsync.sim.texture import ProceduralTexture
 
-        self.world = world
+        self.dem, self.spec, self.world_seed = dem, spec, world_seed
         self.rig = StereoRig(width_px=size_px[0], height_px=size_px[1])
-        rng = np.random.default_rng([seed, 7])
-        self.texture = ProceduralTexture.seeded(rng)
-        self.rng = rng
-        self.loads = -1
+        self.rng = np.random.default_rng([seed, 7])
+        self.texture = ProceduralTexture.seeded(self.rng)
         self.renderer: Any = None
 
-    def records(self, t_ns: int, sun_enu: FloatArray) -> Records:
+    def records(
+        self, t_ns: int, T_map_front_axle: FloatArray, sun_enu: FloatArray, scene: SceneSpec | None
+    ) -> Records:
+        """The stereo records at `t_ns`; `scene` (when not None) replaces the scene."""
         from sunsync.sim.camera import StereoRenderer
-        from sunsync.sim.raycast import WorldScene, rock_meshes
 
-        w = self.world
-        if w.tiles.loads != self.loads:
-            keys = np.array(sorted(w.tiles.tiles))
-            size = w.tile_spec.tile_size_m
-            centre = ((keys[:, 0].mean() + 0.5) * size, (keys[:, 1].mean() + 0.5) * size)
-            span = (float(np.ptp(keys[:, 0])) + 1) * size
-            ground = w.heightmap(centre, span)
-            scene = WorldScene.build(ground, rock_meshes(w.rocks))
-            self.renderer = StereoRenderer(scene, self.rig, self.texture, self.rng)
-            self.loads = w.tiles.loads
-        pos, R = w.link_pose(w.rover.front_axle_link)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, pos
-        recs, _ = self.renderer.records(t_ns, T, sun_enu)
+        if scene is not None:
+            built = scene.build(self.dem, self.spec, self.world_seed)
+            self.renderer = StereoRenderer(built, self.rig, self.texture, self.rng)
+        recs, _ = self.renderer.records(t_ns, T_map_front_axle, sun_enu)
         return list(recs)
+
+
+def front_axle_pose(world: PhysicsWorld) -> FloatArray:
+    """T_map_front_axle (4 x 4): the mast's base."""
+    pos, R = world.link_pose(world.rover.front_axle_link)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, pos
+    return T
+
+
+def scene_if_changed(world: PhysicsWorld, loads: int) -> tuple[SceneSpec | None, int]:
+    """The scene to (re)build when the tiles changed since `loads` (else None), and
+    the world's tile-load count now."""
+    if world.tiles.loads == loads:
+        return None, loads
+    return SceneSpec.of(world), world.tiles.loads
+
+
+class WorldStereo:
+    """The stereo pair over a ray-casting scene of the loaded tiles, rebuilt when the
+    tiles change (sim.camera and sim.raycast), rendered in this process."""
+
+    def __init__(self, world: PhysicsWorld, size_px: tuple[int, int], seed: int) -> None:
+        self.world = world
+        self.pair = PairRenderer(world.dem, world.tile_spec, world.seed, size_px, seed)
+        self.rig = self.pair.rig
+        self.texture = self.pair.texture
+        self.rng = self.pair.rng
+        self.loads = -1
+
+    def records(self, t_ns: int, sun_enu: FloatArray) -> Records:
+        scene, self.loads = scene_if_changed(self.world, self.loads)
+        return self.pair.records(t_ns, front_axle_pose(self.world), sun_enu, scene)
+
+    @property
+    def renderer(self) -> Any:
+        """The current `StereoRenderer` (None before the first frame)."""
+        return self.pair.renderer

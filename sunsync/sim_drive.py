@@ -7,12 +7,15 @@ encoder (true angle plus the scenario's encoder noise) and sets the four wheel
 speeds; the world steps its physics; the sensor models
 (`sim.physics_sensors`) turn the true state into the contract's records. The
 laser scans at `laser_rate_hz`; the stereo pair renders at `stereo_rate_hz`
-(off when 0) over a ray-casting scene of the loaded tiles.
+(off when 0) over a ray-casting scene of the loaded tiles, in a worker process
+(`sim.stereo_worker`) while the physics runs ahead; a chunk's records are written
+once its frames are back, in the order an in-process renderer would write them.
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +39,7 @@ from sunsync.datasets.records import (
     TransformStamped,
 )
 from sunsync.datasets.rover import RoverGeometry, body_twist, robot_curvature_1pm
-from sunsync.datasets.scenarios import Scenario
+from sunsync.datasets.scenarios import Scenario, load_terrain
 from sunsync.navigation.control import SteeringCommand, SteeringController
 from sunsync.sim.hyperion import LASER_MOUNT_M
 from sunsync.sim.physics_sensors import (
@@ -46,13 +49,16 @@ from sunsync.sim.physics_sensors import (
     truth_from_states,
 )
 from sunsync.sim.physics_world import PhysicsWorld, WorldState
+from sunsync.sim.stereo_worker import StereoWorker
 from sunsync.sim.tiles import TileSpec
-from sunsync.sim.world_stereo import WorldStereo
 
 FloatArray = NDArray[np.float64]
 Records = list[tuple[str, object]]
 ZERO36 = (0.0,) * 36
 CHUNK_S = 1.0  # records are produced and written once per simulated second
+# A chunk is written once its stereo frames are back from the worker; up to this many
+# chunks wait, so the physics runs ahead while the worker renders.
+STEREO_LAG_CHUNKS = 4
 # The dGPS antenna in base_link (assumed; section 2.8 names the Novatel receiver and
 # its two antennae, not where they sit): on a mast above base_link (so the arc it
 # traces is R_robot's), ~1.9 m above the ground. The fix is of the antenna, so the roll
@@ -190,30 +196,42 @@ def run_drive(
     rng = np.random.default_rng(seed)
     sensor_rng, axle_rng = rng.spawn(2)
     wall0 = time.perf_counter()
-    world = PhysicsWorld(scenario, seed, start_yaw_rad=opts.start_yaw_rad, tiles=opts.tiles)
+    dem = load_terrain(scenario).dem
+    # the stereo worker starts first: it imports the renderer while the world is built
+    stereo = (
+        StereoWorker(dem, opts.tiles, seed, opts.stereo_size_px, seed)
+        if opts.stereo_rate_hz > 0
+        else None
+    )
     try:
-        return _drive(
-            world,
-            scenario,
-            legs,
-            seed,
-            opts,
-            bag,
-            progress,
-            sensor_rng,
-            axle_rng,
-            gain_radps_per_rad,
-            wall0,
+        world = PhysicsWorld(
+            scenario, seed, start_yaw_rad=opts.start_yaw_rad, tiles=opts.tiles, dem=dem
         )
+        try:
+            return _drive(
+                world,
+                scenario,
+                legs,
+                opts,
+                bag,
+                progress,
+                sensor_rng,
+                axle_rng,
+                gain_radps_per_rad,
+                wall0,
+                stereo,
+            )
+        finally:
+            world.close()
     finally:
-        world.close()
+        if stereo is not None:
+            stereo.close()
 
 
 def _drive(
     world: PhysicsWorld,
     scenario: Scenario,
     legs: Sequence[DriveLeg],
-    seed: int,
     opts: DriveOptions,
     bag: BagWriter | None,
     progress: Callable[[float], None] | None,
@@ -221,6 +239,7 @@ def _drive(
     axle_rng: np.random.Generator,
     gain: float | None,
     wall0: float,
+    stereo: StereoWorker | None,
 ) -> DriveTrace:
     setup_s = time.perf_counter() - wall0
     geom = scenario.rover.geometry
@@ -234,7 +253,8 @@ def _drive(
     config = PhysicsSensorConfig.from_scenario(scenario, gnss_antenna_xyz_m=GNSS_ANTENNA_M)
     sensors = PhysicsSensors(config, frame, sensor_rng, world.t_ns)
     odometry = WheelOdometry(geom)
-    stereo = WorldStereo(world, opts.stereo_size_px, seed) if opts.stereo_rate_hz > 0 else None
+    if stereo is not None:
+        stereo.attach(world)
     power = _power_truth(scenario, world.t_ns, legs) if opts.power else None
     sun_enu = np.array([0.5, -0.5, 0.3]) / np.linalg.norm([0.5, -0.5, 0.3])  # fixed, for images
     control_dt = 1.0 / ctl.rate_hz
@@ -248,10 +268,11 @@ def _drive(
     log_pos: list[FloatArray] = []
     log_leg: list[int] = []
     gnss: list[GnssFix] = []
-    stereo_ms: list[float] = []
     contacts: list[Contact] = []
     scans = 0
     write = _writer(bag)
+    # chunks whose stereo frames are still rendering: (records, where each frame goes)
+    held: deque[tuple[Records, list[int]]] = deque()
     write(
         [
             ("/tf_static", static_transforms(world, t0)),
@@ -260,19 +281,23 @@ def _drive(
     )
     loads = world.tiles.loads
     previous: WorldState | None = None
+    now: WorldState | None = None  # the last step's state: the next tick's, unread again
     for index, leg in enumerate(legs):
         command = SteeringCommand(leg.arc_radius_m, leg.speed_mps)
         n_ticks = round(leg.duration_s / control_dt)
         for chunk_start in range(0, n_ticks, ticks_per_chunk):
             states: list[WorldState] = []
             out: Records = []
+            frames: list[int] = []
             for _ in range(min(ticks_per_chunk, n_ticks - chunk_start)):
-                s = world.state()
+                s = now if now is not None and now.t_ns == world.t_ns else world.state()
                 measured = s.axle_yaw_rad + scenario.sensors.axle_angle_sigma_rad * float(
                     axle_rng.standard_normal()
                 )
                 world.set_wheel_speeds(ctl.wheel_speeds_radps(command, measured))
-                states += world.step(control_dt)
+                stepped = world.step(control_dt)
+                states += stepped
+                now = stepped[-1] if stepped else None
                 log_t.append(s.t_ns)
                 log_axle.append(s.axle_yaw_rad)
                 log_pos.append(s.position_m)
@@ -281,9 +306,8 @@ def _drive(
                     out.append(("/scan", world.laser_scan()))
                     scans += 1
                 if stereo is not None and (world.t_ns - t0) % stereo_period < tick_ns:
-                    tic = time.perf_counter()
-                    out += stereo.records(world.t_ns, sun_enu)
-                    stereo_ms.append((time.perf_counter() - tic) * 1e3)
+                    stereo.submit(world.t_ns, sun_enu)
+                    frames.append(len(out))
             truth = truth_from_states(states, previous)
             previous = states[-1]
             recs = sensors.records(truth)
@@ -306,9 +330,13 @@ def _drive(
             if world.tiles.loads != loads:
                 loads = world.tiles.loads
                 out.append(("/ground_truth/rocks", world.rock_records()))
-            write(out)
+            held.append((out, frames))
+            while held and (stereo is None or len(held) > STEREO_LAG_CHUNKS):
+                write(_with_frames(*held.popleft(), stereo))
             if progress is not None:
                 progress((world.t_ns - t0) / 1e9)
+    while held:
+        write(_with_frames(*held.popleft(), stereo))
     enu = (
         frame.to_enu(
             [g.latitude_deg for g in gnss],
@@ -330,9 +358,23 @@ def _drive(
         tile_loads=world.tiles.loads,
         wall_s=time.perf_counter() - wall0,
         setup_s=setup_s,
-        stereo_ms=stereo_ms,
+        stereo_ms=[] if stereo is None else list(stereo.render_ms),
         scans=scans,
     )
+
+
+def _with_frames(out: Records, frames: list[int], stereo: StereoWorker | None) -> Records:
+    """A chunk's records with its stereo frames (in request order) put back where they
+    were requested, so the bag is the one an in-process renderer writes."""
+    if not frames or stereo is None:
+        return out
+    merged: Records = []
+    start = 0
+    for at in frames:
+        merged += out[start:at]
+        merged += stereo.result()
+        start = at
+    return merged + out[start:]
 
 
 def _power_truth(scenario: Scenario, start_ns: int, legs: Sequence[DriveLeg]) -> Any:

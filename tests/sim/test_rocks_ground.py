@@ -101,3 +101,24 @@ def test_detail_amplitude_is_as_documented() -> None:
     # sigma is set from the per-octave 0.36 of smoothstep value noise; 25 % covers its spread
     assert abs(z.std() - detail.sigma_m) < 0.25 * detail.sigma_m
     assert abs(z.mean()) < 0.2 * detail.sigma_m
+
+
+def test_mesh_has_every_rocks_own_hull_faces() -> None:
+    """`Rocks.mesh` reuses each form's faces for all its rocks (an affine map keeps a
+    hull's faces); the reference is each rock's own hull."""
+    rocks = scatter_rocks(_flat_dem(10.0), np.random.default_rng(8))
+    vertices, triangles = rocks.mesh()
+    assert len(vertices) == sum(len(h) for h in rocks.hulls_m)
+    start, first = 0, 0
+    for i in range(len(rocks)):
+        own = rocks.triangles(i)
+        part = triangles[start : start + len(own)] - first
+        assert {_cyclic(f) for f in part} == {_cyclic(f) for f in own}  # same faces, wound alike
+        start += len(own)
+        first += len(rocks.hulls_m[i])
+    assert start == len(triangles)
+
+
+def _cyclic(face: np.ndarray) -> tuple[int, ...]:
+    k = int(np.argmin(face))
+    return tuple(int(v) for v in np.roll(face, -k))

@@ -1,0 +1,175 @@
+"""The stereo pair rendered in a second process, overlapping the physics.
+
+One pair costs ~30 ms of CPU at 320 x 240, more than the physics, the laser and the
+sensor models of a simulated second together, and the renderer holds the GIL for
+most of it (numba loops, numpy), so a thread cannot overlap it with pybullet (which
+holds the GIL too). A worker process can: the drive sends each frame's request (time,
+front-axle pose, Sun, and the scene when the tiles changed) and goes on stepping;
+the replies come back in order.
+
+The worker holds a `world_stereo.PairRenderer` built from the same DEM, tile spec and
+seeds as the in-process `WorldStereo`, and gets the same requests in the same order,
+so its images are bit-for-bit those `WorldStereo` renders (tests/sim checks it).
+The process is spawned (not forked: the parent may hold pybullet, Embree and BLAS
+threads), so a script that starts a drive must guard its top level with
+`if __name__ == "__main__":`, as multiprocessing requires.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import queue
+import threading
+import time
+import traceback
+from collections import deque
+from dataclasses import replace
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sunsync.datasets.errors import StereoWorkerError
+from sunsync.datasets.terrain import Dem
+from sunsync.sim.physics_world import PhysicsWorld
+from sunsync.sim.tiles import TileSpec
+from sunsync.sim.world_stereo import PairRenderer, Records, front_axle_pose, scene_if_changed
+
+FloatArray = NDArray[np.float64]
+JOIN_TIMEOUT_S = 10.0
+
+
+def _serve(
+    conn: Connection,
+    dem: Dem,
+    spec: TileSpec,
+    world_seed: int,
+    size_px: tuple[int, int],
+    seed: int,
+) -> None:
+    """The worker: one reply (records, render ms) per request, in order; None ends it.
+    An exception is sent back as its traceback (the parent raises it)."""
+    try:
+        pair = PairRenderer(dem, spec, world_seed, size_px, seed)
+        while (request := conn.recv()) is not None:
+            t_ns, T, sun, scene = request
+            tic = time.perf_counter()
+            recs = pair.records(t_ns, T, sun, scene)
+            conn.send((recs, (time.perf_counter() - tic) * 1e3))
+    except EOFError:  # the parent went away
+        return
+    except Exception:  # reported to the parent, which raises it typed
+        conn.send(("error", traceback.format_exc()))
+    finally:
+        conn.close()
+
+
+class StereoWorker:
+    """`WorldStereo` in a worker process: `submit` a frame, `result` its records later
+    (in submission order). Start it early (it imports the renderer, ~1-2 s, while the
+    caller builds its world) and `attach` the world before the first frame."""
+
+    def __init__(
+        self,
+        dem: Dem,
+        spec: TileSpec,
+        world_seed: int,
+        size_px: tuple[int, int],
+        seed: int,
+    ) -> None:
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(
+            target=_serve,
+            args=(child, dem, spec, int(world_seed), tuple(size_px), int(seed)),
+            name="sunsync-stereo",
+            daemon=True,
+        )
+        self._process.start()
+        child.close()
+        # Replies are read as they come, by a thread (it waits in recv without the GIL):
+        # a reply left unread would block the worker's send while the drive blocks
+        # sending it a scene, both waiting on full pipes.
+        self._replies: queue.Queue[Any] = queue.Queue()
+        self._reader = threading.Thread(target=self._read, name="sunsync-stereo-reader")
+        self._reader.daemon = True
+        self._reader.start()
+        self._world: PhysicsWorld | None = None
+        self._loads = -1
+        self._pending = 0
+        self.render_ms: deque[float] = deque()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                reply = self._conn.recv()
+            except (EOFError, OSError):
+                self._replies.put(None)  # the worker exited
+                return
+            self._replies.put(reply)
+            if reply[0] == "error":
+                return
+
+    def attach(self, world: PhysicsWorld) -> None:
+        """The world whose pose and tiles the frames follow (its DEM, spec and seed
+        must be those the worker was started with)."""
+        self._world = world
+
+    def submit(self, t_ns: int, sun_enu: FloatArray) -> None:
+        """Request the pair at `t_ns` at the world's present pose (the scene goes along
+        when the tiles changed since the last request)."""
+        if self._world is None:
+            raise StereoWorkerError("StereoWorker.submit before attach(world): attach it first")
+        scene, self._loads = scene_if_changed(self._world, self._loads)
+        request = (int(t_ns), front_axle_pose(self._world), np.asarray(sun_enu), scene)
+        try:
+            self._conn.send(request)
+        except (BrokenPipeError, OSError) as exc:
+            raise self._died() from exc
+        self._pending += 1
+
+    @property
+    def pending(self) -> int:
+        return self._pending
+
+    def result(self) -> Records:
+        """The records of the oldest request not yet returned (blocks until rendered);
+        its render time is appended to `render_ms`."""
+        if self._pending == 0:
+            raise StereoWorkerError("StereoWorker.result with no frame submitted")
+        reply = self._replies.get()
+        if reply is None:
+            raise self._died()
+        self._pending -= 1
+        if reply[0] == "error":
+            raise StereoWorkerError(f"the stereo worker failed:\n{reply[1]}")
+        recs, ms = reply
+        self.render_ms.append(float(ms))
+        # rebuilt through their constructors: arrays read-only again, as records are
+        return [(topic, replace(rec)) for topic, rec in recs]
+
+    def _died(self) -> StereoWorkerError:
+        self._process.join(1.0)
+        return StereoWorkerError(
+            f"the stereo worker process exited (code {self._process.exitcode}); "
+            "see its stderr, and guard the calling script with if __name__ == '__main__'"
+        )
+
+    def close(self) -> None:
+        """Stop and join the worker (frames not yet collected are dropped)."""
+        if self._process.is_alive():
+            with contextlib.suppress(BrokenPipeError, OSError):
+                self._conn.send(None)
+            self._process.join(JOIN_TIMEOUT_S)
+            if self._process.is_alive():
+                self._process.terminate()
+                self._process.join(JOIN_TIMEOUT_S)
+        self._reader.join(JOIN_TIMEOUT_S)
+        self._conn.close()
+
+    def __enter__(self) -> StereoWorker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
