@@ -61,7 +61,11 @@ def mission_run(
         str, typer.Option(help="Embedded scenario name or a scenario TOML path.")
     ] = "devon-2001",
     fidelity: Annotated[
-        str, typer.Option(help="World fidelity: 'kinematic' (the only one so far).")
+        str,
+        typer.Option(
+            help="World fidelity: 'kinematic' (fast) or 'physics' (pybullet, the navigation "
+            "cycle in the loop)."
+        ),
     ] = "kinematic",
     planner: Annotated[
         str, typer.Option(help="'tempest', or 'baseline' (its comparator).")
@@ -79,6 +83,17 @@ def mission_run(
     operator_channel: Annotated[
         Path | None,
         typer.Option(help="Live operator commands: a JSON-lines file or named pipe."),
+    ] = None,
+    record: Annotated[
+        str, typer.Option(help="Bag recording profile: mission, full or minimal.")
+    ] = "mission",
+    max_legs: Annotated[
+        int | None,
+        typer.Option(help="Physics fidelity: stop after this many driven legs (a slice)."),
+    ] = None,
+    duration_h: Annotated[
+        float | None,
+        typer.Option(help="Physics fidelity: stop after this many hours of mission time."),
     ] = None,
     json_out: JsonFlag = False,
 ) -> None:
@@ -115,7 +130,18 @@ def mission_run(
 
         timeline = load_timeline(inject) if inject is not None else None
         result = run_mission(
-            scenario, out, fid, seed, on_progress, chosen, None, timeline, operator_channel
+            scenario,
+            out,
+            fid,
+            seed,
+            on_progress,
+            chosen,
+            None,
+            timeline,
+            operator_channel,
+            profile=record,
+            max_legs=max_legs,
+            duration_h=duration_h,
         )
     s = result.summary
     if json_out:

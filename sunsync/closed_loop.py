@@ -25,9 +25,10 @@ The cycle's compute is measured without stereo (rendering and matching): once as
 cycle's own work (`navigation_cycle`'s `compute_s`: D* update, arcs, choice) and once
 with the traversability update and paste. Collisions are the world's (issue 4's rule).
 When every arc is blocked the rover backs up straight `backup_m` at half speed, but
-only if it has driven at least 1.5 x that forward since its last back-up, so that it
-reverses over ground it has just crossed (the laser looks forward only; backing up
-blind caused collisions in trials); otherwise it stops (speed 0) and keeps perceiving.
+only while the distance it has driven forward, less what it has backed since, is at
+least 1.5 x that, so that it reverses over ground it has just crossed (the laser looks
+forward only; backing up blind caused collisions in trials); otherwise it stops
+(speed 0) and keeps perceiving.
 After `stuck_cycles` blocked cycles in a row the drive ends as stuck, where the paper's
 rover would call its operator. D* plans a point in the grown grid, which
 can thread gaps that no arc of at least 2.5 m radius can follow: that is the usual
@@ -36,6 +37,8 @@ way a drive gets stuck.
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
 import statistics
 import time
@@ -62,10 +65,10 @@ from sunsync.datasets.records import (
 from sunsync.datasets.scenarios import Scenario
 from sunsync.localization.live_pose import FusedPose, yaw_of
 from sunsync.localization.sensor_set import Extrinsic
-from sunsync.navigation.arcs import ArcSet, Footprint
+from sunsync.navigation.arcs import ArcSet, Footprint, LocalMap
 from sunsync.navigation.control import SteeringCommand, SteeringController
 from sunsync.navigation.course_map import CourseGrid
-from sunsync.navigation.cycle import CYCLE_HZ, Pose2D, navigation_cycle
+from sunsync.navigation.cycle import CYCLE_HZ, Pose2D, navigation_cycle, reverse_for_way_on
 from sunsync.navigation.dstar import DStarLite
 from sunsync.perception.bumper import BumperParams, bumper_event
 from sunsync.perception.stereo import StereoPipeline, stereo_rig
@@ -79,7 +82,7 @@ from sunsync.sim.physics_sensors import (
     hold_index,
     truth_from_states,
 )
-from sunsync.sim.physics_world import PhysicsWorld, WorldState
+from sunsync.sim.physics_world import PHYSICS_DT_S, PhysicsWorld, WorldState
 from sunsync.sim.rocks import Rocks
 from sunsync.sim.tiles import TileSpec
 from sunsync.sim.world_stereo import WorldStereo
@@ -94,6 +97,19 @@ FloatArray = NDArray[np.float64]
 Records = list[tuple[str, object]]
 TYRE_WIDTH_M = 0.2  # Table 1's 1.8 m overall width less the 1.6 m track (scenario note)
 LASER_BLOCK_RADIUS_M = 0.3  # cells around a bumper return made impassable (assumed)
+REVERSE_MARGIN_M = 0.5  # forward distance not spent backing up (assumed)
+
+
+class LegControl(enum.Enum):
+    """What a mission's hook tells the loop at a navigation cycle."""
+
+    DRIVE = "drive"  # navigate on
+    HOLD = "hold"  # wheels stopped, no navigation cycle (a stopping fault, a mode)
+    END = "end"  # end the drive now (a new plan, a delay, the mission's end)
+
+
+#: (true states since the last call, every record the loop published since) -> control
+CycleHook = Callable[[list["WorldState"], Records], LegControl]
 
 
 @dataclass(frozen=True)
@@ -110,12 +126,17 @@ class ClosedLoopConfig:
     cycle_hz: float = CYCLE_HZ
     map_margin_m: float = 12.0
     clearance_m: float = 0.15  # beyond the half-width, each side (assumed)
+    # D*'s extra cost beyond the grown walls: at the wall that of the roughest passable
+    # terrain (traversability 1), falling to nothing this far off (assumed; course_map)
+    soft_clearance_m: float = 1.5
+    soft_clearance_cost: float = 4.0
     impassable_certainty: float = 0.3  # a cell is impassable from this certainty on (assumed)
     # navigation.arcs' radii at these lengths: its 3 and 6 m plus 1.5 m, so that the
     # rover can still creep round an obstacle that closes every longer arc (assumed)
     arc_lengths_m: tuple[float, ...] = (1.5, 3.0, 6.0)
     stuck_cycles: int = 15  # every arc blocked this many cycles in a row: give up (10 s)
     backup_m: float = 1.0  # straight back when blocked, over ground just driven (assumed)
+    backup_max_m: float = 4.0  # the longest reverse looking for a way on (assumed)
     sun_elevation_deg: float = 30.0
     timeout_factor: float = 3.0  # give up after this many times the straight-line time
     timeout_extra_s: float = 60.0
@@ -257,7 +278,13 @@ class _Log:
 
 
 class ClosedLoop:
-    """One drive from the world's start to `goal_xy_m`; `run` returns the result."""
+    """Drives in one physics world: `run` from the world's start to `goal_xy_m`, or a
+    mission's legs one after the other with `drive_to`. The world, the sensors, the
+    odometry, the fuser and the rolling traversability map persist across legs; the
+    course grid and D* are built per leg, spanning the estimated pose and the leg's
+    goal. A mission sets `sun_enu` (the ephemeris at mission time), `record_filter`
+    (injected faults, applied before the robot sees a record) and `park`s the rover
+    between legs."""
 
     def __init__(
         self,
@@ -269,7 +296,10 @@ class ClosedLoop:
         config: ClosedLoopConfig | None = None,
         course_rocks: Rocks | None = None,
         bag: BagWriter | None = None,
+        start_ns: int | None = None,
     ) -> None:
+        """`start_ns`: the world's clock at the start (default: the scenario's start
+        window opening, as `sim.physics_world.PhysicsWorld`)."""
         wall0 = time.perf_counter()
         self.cfg = ClosedLoopConfig() if config is None else config
         self.scenario = scenario
@@ -281,6 +311,7 @@ class ClosedLoop:
             scenario,
             seed,
             start_xy_m=start_xy_m,
+            start_ns=start_ns,
             start_yaw_rad=start_yaw_rad,
             tiles=self.cfg.tiles,
         )
@@ -301,22 +332,7 @@ class ClosedLoop:
         self.pipeline: StereoPipeline | None = None
         tp = self.cfg.traversability
         self.trav = TraversabilityMap(tp, start_xy_m)
-        self.grid = CourseGrid.spanning(
-            np.array([start_xy_m, goal_xy_m]),
-            self.cfg.map_margin_m,
-            tp.cell_m,
-            tp.min_cost,
-            half_width_m(scenario) + self.cfg.clearance_m,
-            self.cfg.impassable_certainty,
-            tp.min_cost + tp.cost_per_traversability,  # the cost at traversability 1
-        )
-        self.dstar = DStarLite(
-            self.grid.local_map(goal_xy_m, self.cfg.goal_radius_m).effective_cost(),
-            self.grid.cell_of(goal_xy_m),
-            self.grid.cell_of(start_xy_m),
-            cell_size_m=tp.cell_m,
-            c_min=tp.min_cost,
-        )
+        self._plan_leg(start_xy_m, goal_xy_m)
         self.arcs = ArcSet.default(lengths_m=self.cfg.arc_lengths_m)
         self.footprint = body_line(scenario)
         c, s = math.cos(start_yaw_rad), math.sin(start_yaw_rad)
@@ -329,14 +345,59 @@ class ClosedLoop:
         self.forward_m = 0.0  # driven forward since the last back-up (estimated)
         self.last_xy: tuple[float, float] | None = None
         self.log = _Log()
+        self.record_filter: Callable[[Records], Records] | None = None
+        self.collect = False  # keep what is published in `outbox` (a mission's hook)
+        self.outbox: Records = []  # published since the hook last took them
+        self.stereo_valid_fraction: float | None = None  # of the latest processed frame
+        self._previous: WorldState | None = None  # the last state the sensors saw
+        self.legs = 0
         self.wall0 = wall0
         self.setup_s = time.perf_counter() - wall0
+
+    def _plan_leg(self, start_xy_m: tuple[float, float], goal_xy_m: tuple[float, float]) -> None:
+        """The course grid spanning start and goal, and D* toward the goal."""
+        tp = self.cfg.traversability
+        self.goal_xy_m = goal_xy_m
+        self.grid = CourseGrid.spanning(
+            np.array([start_xy_m, goal_xy_m]),
+            self.cfg.map_margin_m,
+            tp.cell_m,
+            tp.min_cost,
+            half_width_m(self.scenario) + self.cfg.clearance_m,
+            self.cfg.impassable_certainty,
+            tp.min_cost + tp.cost_per_traversability,  # the cost at traversability 1
+            self.cfg.soft_clearance_m,
+            self.cfg.soft_clearance_cost,
+        )
+        self.dstar = DStarLite(
+            self.grid.local_map(goal_xy_m, self.cfg.goal_radius_m).effective_cost(),
+            self.grid.cell_of(goal_xy_m),
+            self.grid.cell_of(start_xy_m),
+            cell_size_m=tp.cell_m,
+            c_min=tp.min_cost,
+        )
 
     # --- the loop -----------------------------------------------------------------------
 
     def run(self, progress: Callable[[float], None] | None = None) -> ClosedLoopResult:
         """Drive until the estimated pose is within the goal radius, or the timeout.
         `progress` gets the fraction of the straight-line distance covered."""
+        return self.drive_to(self.goal_xy_m, progress=progress)
+
+    def drive_to(
+        self,
+        goal_xy_m: tuple[float, float],
+        timeout_s: float | None = None,
+        progress: Callable[[float], None] | None = None,
+        hook: CycleHook | None = None,
+    ) -> ClosedLoopResult:
+        """One leg: drive from where the rover is to `goal_xy_m` until the estimated
+        pose is within the goal radius, the rover is stuck, `timeout_s` of mission time
+        has passed (default: `timeout_factor` x the straight-line time plus
+        `timeout_extra_s`), or `hook` (called at every navigation cycle, before it)
+        ends the leg. Every leg after the first builds a new course grid and D* from
+        the estimated pose. The result is the leg's (collisions count from the world's
+        start)."""
         cfg, w = self.cfg, self.world
         tick_s = 1.0 / self.controller.rate_hz
         tick_ns = round(tick_s * 1e9)
@@ -344,15 +405,27 @@ class ClosedLoop:
         cycle_ns = round(1e9 / cfg.cycle_hz)
         s0 = w.state()
         t0 = s0.t_ns
+        if self.legs == 0:  # the rocks once: converting ~30k rocks per tile load is slow
+            self._write(
+                [
+                    ("/tf_static", static_transforms(w, t0)),
+                    ("/ground_truth/rocks", w.rock_records()),
+                ]
+            )
+        else:
+            self.wall0, self.setup_s = time.perf_counter(), 0.0
+            self.log = _Log()
+            self.blocked_run = 0
+            T = self._estimated_T_map_base()
+            here = (float(T[0, 3]), float(T[1, 3])) if T is not None else self.goal_xy_m
+            self._plan_leg(here, goal_xy_m)  # a fresh D* also when retrying a goal
+        self.legs += 1
         straight_m = float(np.hypot(*(np.asarray(self.goal_xy_m) - s0.position_m[:2])))
-        timeout_ns = round(
-            (cfg.timeout_factor * straight_m / cfg.speed_mps + cfg.timeout_extra_s) * 1e9
-        )
-        self._write(
-            [("/tf_static", static_transforms(w, t0)), ("/ground_truth/rocks", w.rock_records())]
-        )
+        if timeout_s is None:
+            timeout_s = cfg.timeout_factor * straight_m / cfg.speed_mps + cfg.timeout_extra_s
+        timeout_ns = round(timeout_s * 1e9)
         pending: list[WorldState] = []
-        previous: WorldState | None = None
+        previous = self._previous
         next_cycle = t0
         reached = False
         tick = 0
@@ -360,9 +433,16 @@ class ClosedLoop:
         while s.t_ns - t0 < timeout_ns:
             if s.t_ns >= next_cycle:
                 next_cycle += cycle_ns
+                taken = pending
                 previous = self._publish(pending, previous)
                 pending = []
-                if self._cycle(s):
+                control = LegControl.DRIVE if hook is None else hook(taken, self.take_outbox())
+                if control is LegControl.END:
+                    break
+                if control is LegControl.HOLD:
+                    if self.command.speed_mps != 0.0:
+                        self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
+                elif self._cycle(s):
                     reached = True
                     break
                 if self.blocked_run >= cfg.stuck_cycles:
@@ -383,8 +463,64 @@ class ClosedLoop:
             self.log.driving.append(driving)
             if tick % laser_every == 0:
                 self._bumper(s)
-        self._publish(pending, previous)
+        self._previous = self._publish(pending, previous)
+        if hook is not None and pending:
+            hook(pending, self.take_outbox())
         return self._result(reached, s, tick_ns)
+
+    def take_outbox(self) -> Records:
+        """The records published since the last call (for the robot's other processes)."""
+        out, self.outbox = self.outbox, []
+        return out
+
+    def park(self, dt_s: float) -> tuple[WorldState, Records]:
+        """Stand still `dt_s` without physics (the world's clock only): the sensors
+        publish the held state at their rates, odometry and the fuser take them in.
+        Returns the held state and the records (also in the bag)."""
+        held = self._held_state()
+        self.world.park(dt_s)
+        self.command = CmdArc(self.world.t_ns, "base_link", 0.0, 0.0)
+        first = dataclasses.replace(held, t_ns=held.t_ns + round(PHYSICS_DT_S * 1e9))
+        last = dataclasses.replace(held, t_ns=self.world.t_ns)
+        states = [first, last] if last.t_ns > first.t_ns else [last]
+        self._previous = self._publish(states, self._previous)
+        return last, self.take_outbox()
+
+    def _held_state(self) -> WorldState:
+        """The rover at rest where it stands: the true pose and joints, no motion."""
+        s = self._previous if self._previous is not None else self.world.state()
+        zero3 = np.zeros(3)
+        return dataclasses.replace(
+            s,
+            t_ns=self.world.t_ns,
+            linear_velocity_mps=zero3,
+            angular_velocity_radps=zero3,
+            axle_yaw_rate_radps=0.0,
+            wheel_radps=np.zeros(4),
+            wheel_torque_nm=np.zeros(4),
+        )
+
+    def look(self) -> float | None:
+        """One stereo pair rendered and matched where the rover stands, without a
+        navigation cycle: the stereo mapper's valid fraction now (a parked rover
+        waiting for imagery to return, section 2.8). None before the first pose."""
+        T_map_base = self._estimated_T_map_base()
+        if T_map_base is None or self.joint is None:
+            return self.stereo_valid_fraction
+        left, right, left_info, right_info = stereo_pair(
+            self.camera.records(self.world.t_ns, self.sun_enu)
+        )
+        if self.pipeline is None:
+            self.pipeline = StereoPipeline(stereo_rig(left_info, right_info), self.cfg.stereo)
+        half = self.geom.axle_separation_m / 2
+        axle = T_base_front_axle(half, self.joint.positions[4], self.joint.positions[5])
+        res = self.pipeline.process(left, right, T_map_base @ axle @ self.T_axle_left)
+        self.stereo_valid_fraction = res.valid_fraction
+        return res.valid_fraction
+
+    def estimated_T_map_base(self) -> FloatArray | None:
+        """The fused pose now (never ground truth); None before the first keyframe."""
+        return self._estimated_T_map_base()
 
     def _drive_tick(self, s: WorldState, tick_s: float) -> None:
         """The steering controller at its rate, from the measured axle angle."""
@@ -401,7 +537,7 @@ class ClosedLoop:
         if not pending:
             return previous
         truth = truth_from_states(pending, previous)
-        recs = self.sensors.records(truth)
+        recs = self._faulty(self.sensors.records(truth))
         out: Records = []
         for _, rec in recs:
             if isinstance(rec, JointStates):
@@ -446,6 +582,7 @@ class ClosedLoop:
         axle_yaw, axle_roll = self.joint.positions[4], self.joint.positions[5]
         T_cam = T_map_base @ T_base_front_axle(half, axle_yaw, axle_roll) @ self.T_axle_left
         res = self.pipeline.process(left, right, T_cam)
+        self.stereo_valid_fraction = res.valid_fraction
         log.stereo_ms.append((time.perf_counter() - tic) * 1e3)
         tic = time.perf_counter()
         self.trav.recentre((x, y))
@@ -471,11 +608,12 @@ class ClosedLoop:
         if result.arc_index < 0:
             log.blocked += 1
             self.blocked_run += 1
-            if self.forward_m >= 1.5 * self.cfg.backup_m:  # back along the way it came
+            back_m = self._reverse_m(local, Pose2D(s.t_ns, x, y, yaw))
+            if back_m > 0.0:  # back along the way it came
                 back_mps = 0.5 * self.cfg.speed_mps
                 cmd = CmdArc(s.t_ns, "base_link", -back_mps, 0.0)
-                self.backup_until_ns = s.t_ns + round(self.cfg.backup_m / back_mps * 1e9)
-                self.forward_m = 0.0
+                self.backup_until_ns = s.t_ns + round(back_m / back_mps * 1e9)
+                self.forward_m -= back_m
         else:
             self.blocked_run = 0
         self._set_command(cmd)
@@ -491,6 +629,18 @@ class ClosedLoop:
             )
         return False
 
+    def _reverse_m(self, local: LocalMap, pose: Pose2D) -> float:
+        """How far to back up when every arc is blocked: over ground just driven
+        forward (less `REVERSE_MARGIN_M`, since a straight reverse strays from a curved
+        forward track), the shortest reverse after which some arc leaves a way on, up
+        to `backup_max_m`; failing that `backup_m` if the ground allows; else 0."""
+        budget = self.forward_m - REVERSE_MARGIN_M
+        limit = min(budget, self.cfg.backup_max_m)
+        way_on = reverse_for_way_on(local, pose, self.arcs, self.footprint, limit)
+        if way_on is not None:
+            return way_on
+        return self.cfg.backup_m if budget >= self.cfg.backup_m else 0.0
+
     def _bumper(self, s: WorldState) -> None:
         """The laser virtual bumper on the current arc; a stop marks the return."""
         cmd = self.command
@@ -498,6 +648,8 @@ class ClosedLoop:
             return
         scan = self.world.laser_scan()
         event = bumper_event(scan, cmd.speed_mps, cmd.yaw_rate_radps, self.cfg.bumper)
+        _, faulty = self._faulty([("/bumper", event)])[0]
+        event = faulty if isinstance(faulty, BumperEvent) else event
         out: Records = [("/scan", scan), ("/bumper", event)]
         if event.stop:
             self.log.bumper_stops += 1
@@ -522,7 +674,13 @@ class ClosedLoop:
         self.command = cmd
         self._write([("/cmd_arc", cmd)])
 
+    def _faulty(self, records: Records) -> Records:
+        """The records as the injected faults make them (a mission's `record_filter`)."""
+        return records if self.record_filter is None else self.record_filter(records)
+
     def _write(self, records: Records) -> None:
+        if self.collect:
+            self.outbox += records
         if self.bag is None:
             return
         from sunsync.datasets.bags.convert import bag_stamp_ns

@@ -1,12 +1,15 @@
 """The mission runner: wires the world to the robot stack for one mission and
 writes the bag, the report and `summary.json`.
 
-Kinematic fidelity, the only one so far (issue 8: "no navigation cycle and no
+Kinematic fidelity, the fast path (issue 8: "no navigation cycle and no
 rendering"): the plan is followed with the rover kinematics, while on board the
 mission executive (with TEMPEST replanning), the health monitor, sliding autonomy
 and the operator run on the records the world produces, with the injection
 timeline's delays and faults applied; GTSAM fusion runs in batch afterwards.
 Collisions are null: the kinematic world has no contact model.
+
+Physics fidelity is dispatched to `sunsync.physics_mission`: the same plan and
+robot processes, each leg driven by the navigation cycle in the pybullet world.
 """
 
 from __future__ import annotations
@@ -30,13 +33,13 @@ from sunsync.datasets.sunlight import Ephemeris
 from sunsync.datasets.sunlight.table import SunTable
 from sunsync.localization.fusion import fuse_batch
 from sunsync.localization.metrics import ate_rmse_m
+from sunsync.mission_data import MissionData
 from sunsync.onboard import Onboard, bounded_replanner, drive
 from sunsync.outputs import iso_utc, write_json_atomic
 from sunsync.plan_run import planning_context, tempest_config
 from sunsync.planning.baseline import plan_baseline
-from sunsync.planning.plan import Plan
 from sunsync.planning.tempest import plan_tempest
-from sunsync.sim.kinematic import KinematicWorld, TruthLog
+from sunsync.sim.kinematic import KinematicWorld
 
 CHUNK_S = 60.0  # mission time advanced per world step while all is well
 TIME_LIMIT_S = 172_800.0  # a mission not home this long after its planned start is stopped
@@ -44,6 +47,7 @@ TIME_LIMIT_S = 172_800.0  # a mission not home this long after its planned start
 
 class Fidelity(enum.Enum):
     KINEMATIC = "kinematic"
+    PHYSICS = "physics"  # the pybullet world, the navigation cycle in the loop
 
 
 class Planner(enum.Enum):
@@ -67,10 +71,17 @@ def run_mission(
     cache_dir: Path | None = None,
     timeline: Timeline | None = None,
     operator_channel: Path | None = None,
+    profile: str = "mission",
+    max_legs: int | None = None,
+    duration_h: float | None = None,
 ) -> MissionOutputs:
     """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time.
     `timeline` injects delays and faults and scripts the operator; `operator_channel`
-    is a live JSON-lines command file or pipe (navigation.operator)."""
+    is a live JSON-lines command file or pipe (navigation.operator). `profile` names
+    the bag's recording profile. At physics fidelity (`sunsync.physics_mission`) a
+    slice can be run: at most `max_legs` driven legs, or `duration_h` of mission time."""
+    if profile not in PROFILES:
+        raise SunsyncError(f"unknown recording profile {profile!r}; choose from {sorted(PROFILES)}")
     wall0 = time.perf_counter()
     stages: dict[str, float] = {}
     mark = [time.perf_counter()]
@@ -103,6 +114,25 @@ def run_mission(
     lap("plan")
     timeline = timeline or Timeline()
     until_ns = plan.start_ns + int(TIME_LIMIT_S * 1e9)
+    if fidelity is Fidelity.PHYSICS:
+        from sunsync.physics_mission import Limits, PhysicsInputs, run_physics_mission
+
+        inputs = PhysicsInputs(
+            scenario, ctx, plan, replanner, timeline, operator_channel, seed, until_ns,
+            PROFILES[profile],
+        )  # fmt: skip
+        limits = Limits(max_legs, None if duration_h is None else duration_h * 3600.0)
+        data, run, report_path = run_physics_mission(
+            inputs, out_dir, bag_path, limits, on_progress, lap
+        )
+        summary = _summary(data, fidelity, seed, bag_path, report_path)
+        summary.update(run.summary())
+        summary["bag_bytes"] = sum(p.stat().st_size for p in bag_path.rglob("*") if p.is_file())
+        summary["stage_wall_s"] = {k: round(v, 3) for k, v in stages.items()}
+        summary["wall_s"] = round(time.perf_counter() - wall0, 2)
+        summary_path = out_dir / "summary.json"
+        write_json_atomic(summary_path, summary)
+        return MissionOutputs(summary, summary_path)
     world_sun = SunTable.build(Ephemeris(), scenario.site, plan.start_ns, until_ns)
     world = KinematicWorld(
         scenario,
@@ -121,7 +151,7 @@ def run_mission(
     odom: list[Odometry] = []
     truth_odom: list[Odometry] = []
     expected_s = (plan.end_ns - plan.start_ns) / 1e9
-    with BagWriter(bag_path, Storage.MCAP, PROFILES["mission"]) as bag:
+    with BagWriter(bag_path, Storage.MCAP, PROFILES[profile]) as bag:
         bag.write("/plan", plan.path_record())
         bag.write("/plan/waypoints", plan.waypoints_record())
         bag.write("/autonomy/mode", onboard.autonomy.changes[0].record())
@@ -154,10 +184,10 @@ def run_mission(
 
     from sunsync.report import write_report  # deferred: matplotlib is slow to import
 
-    report_path = write_report(out_dir, scenario, dem, plan, world.truth, fused, ate, ctx.lighting)
+    data = MissionData.of(scenario, dem, ctx.lighting, world.truth, fused, ate, onboard, timeline)
+    report_path = write_report(out_dir, data)
     lap("report")
-    summary = _summary(scenario, fidelity, seed, plan, world.truth, ate, bag_path, report_path)
-    summary.update(onboard.summary(world.truth))
+    summary = _summary(data, fidelity, seed, bag_path, report_path)
     summary["reached_final_goal"] = world.done
     summary["localization_keyframes"] = len(fused.t_ns)
     summary["bag_bytes"] = sum(p.stat().st_size for p in bag_path.rglob("*") if p.is_file())
@@ -171,23 +201,22 @@ def run_mission(
 
 
 def _summary(
-    scenario: Scenario,
-    fidelity: Fidelity,
-    seed: int,
-    plan: Plan,
-    truth: TruthLog,
-    ate: float,
-    bag_path: Path,
-    report_path: Path,
+    data: MissionData, fidelity: Fidelity, seed: int, bag_path: Path, report_path: Path
 ) -> dict[str, Any]:
+    """summary.json's fields from the mission's data (README: the `mission run` table);
+    the runner adds the loop's own (`reached_final_goal`, `bag_bytes`, timings)."""
+    from sunsync.mission_metrics import figures_summary, plan_means_w, truth_weights_s
+
+    truth, plan = data.truth, data.plan
     t = truth.array("t_ns")
     xyz = np.concatenate(truth.xyz_m)
     energy = truth.array("energy_wh")
-    speed = truth.array("speed_mps")
+    driving = truth.array("speed_mps") > 0
     solar, load = truth.array("solar_w"), truth.array("load_w")
-    battery = scenario.rover.battery
+    battery = data.scenario.rover.battery
+    plan_solar_w, plan_load_w = plan_means_w(plan)
     return {
-        "scenario": scenario.name,
+        "scenario": data.scenario.name,
         "fidelity": fidelity.value,
         "seed": seed,
         "planner": plan.planner,
@@ -195,7 +224,7 @@ def _summary(
         "end_utc": iso_utc(int(t[-1])),
         "distance_m": round(float(np.sum(np.hypot(*np.diff(xyz[:, :2], axis=0).T))), 2),
         "duration_s": round((int(t[-1]) - plan.start_ns) / 1e9, 1),
-        "driving_s": float(np.count_nonzero(speed > 0)),
+        "driving_s": round(float(truth_weights_s(truth)[driving].sum()), 1),
         "wall_s": None,  # filled in last
         "battery_start_wh": round(float(battery.capacity_wh), 2),
         "battery_end_wh": round(float(energy[-1]), 2),
@@ -209,13 +238,14 @@ def _summary(
             "end_utc": iso_utc(plan.end_ns),
             "predicted_battery_min_wh": round(float(plan.energy_wh.min()), 2),
             "predicted_battery_end_wh": round(float(plan.energy_wh[-1]), 2),
+            "predicted_mean_solar_w": round(plan_solar_w, 2),
+            "predicted_mean_load_w": round(plan_load_w, 2),
             "meets_reserve": plan.meets_reserve,
         },
-        "autonomy_fraction": None,  # filled in by the onboard summary
-        "collisions": None,  # the kinematic world has no contact model
-        "replans": None,
-        "faults": None,
-        "ate_rmse_m": round(ate, 4),
+        "collisions": data.collisions,  # None at kinematic fidelity: no contact model
+        "ate_rmse_m": round(data.ate_m, 4),
+        **data.onboard_summary,  # autonomy_fraction, replans, faults, mode_changes, ...
+        **figures_summary(data),
         "bag": str(bag_path),
         "report": str(report_path),
     }

@@ -92,6 +92,7 @@ class Onboard:
         self.events: list[FaultEvent] = []
         self.refusals: list[Refusal] = []
         self.commands: list[OperatorCommand] = []
+        self.plans: list[tuple[int, Plan]] = [(start, plan)]  # each plan followed, from when
         self.process_s = 0.0  # wall time spent on board (for the stage timings)
 
     def step_s(self, injecting: bool, t_ns: int, default_s: float) -> float:
@@ -113,7 +114,8 @@ class Onboard:
 
     def _track(self, records: Records) -> float | None:
         """Feed the pose tracker; the battery energy (Wh) of the latest bus records."""
-        fixes = [r for t, r in records if t == "/gnss/fix"]
+        # a receiver without a solution publishes NaN with status -1 (NavSatFix)
+        fixes = [r for t, r in records if t == "/gnss/fix" and r.status >= 0]  # type: ignore[attr-defined]
         odom = [r for t, r in records if t == "/wheel_odom"]
         if fixes:
             fix: GnssFix = fixes[-1]  # type: ignore[assignment]
@@ -149,6 +151,7 @@ class Onboard:
             if upd.fault is not None:
                 events.append(upd.fault)
             if new_plan is not None:
+                self.plans.append((t_ns, new_plan))
                 out += [
                     ("/plan", new_plan.path_record()),
                     ("/plan/waypoints", new_plan.waypoints_record()),
@@ -179,7 +182,8 @@ class Onboard:
         return OnboardOutput(out, new_plan)
 
     def fault_episodes(self) -> list[dict[str, Any]]:
-        """Each fault raised, when, and when it cleared (None: still active)."""
+        """Each fault raised, when, and when it cleared (None: still active); the times
+        also as `t_start_ns`, `t_end_ns` for the report's timeline."""
         open_: dict[str, dict[str, Any]] = {}
         done: list[dict[str, Any]] = []
         for e in self.events:
@@ -190,10 +194,12 @@ class Onboard:
                     "start_utc": iso_utc(e.t_ns),
                     "end_utc": None,
                     "t_start_ns": e.t_ns,
+                    "t_end_ns": None,
                 }
             elif e.rule.fault in open_:
                 ep = open_.pop(e.rule.fault)
                 ep["end_utc"] = iso_utc(e.t_ns)
+                ep["t_end_ns"] = e.t_ns
                 done.append(ep)
         return sorted([*done, *open_.values()], key=lambda ep: ep["t_start_ns"])
 
@@ -205,7 +211,8 @@ class Onboard:
             "autonomy_fraction": mode_fractions(self.autonomy.changes, t, driving),
             "replans": ex.replans,
             "faults": [
-                {k: v for k, v in ep.items() if k != "t_start_ns"} for ep in self.fault_episodes()
+                {k: v for k, v in ep.items() if not k.startswith("t_")}
+                for ep in self.fault_episodes()
             ],
             "mode_changes": [
                 {"utc": iso_utc(c.t_ns), "mode": c.mode.value, "reason": c.reason}

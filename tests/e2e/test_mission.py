@@ -63,8 +63,19 @@ def test_summary_has_every_field_and_nulls_for_the_uncomputed(mission) -> None: 
     assert summary["battery_min_wh"] <= summary["battery_end_wh"] <= summary["battery_start_wh"]
     assert 0.0 < summary["ate_rmse_m"] < 0.1  # 3 cm dGPS, 1 Hz keyframes: a few cm
     assert Path(summary["report"]).read_text().startswith("<!doctype html>")
-    for name in ("route", "battery", "pointing"):
+    figures = ("snapshots", "route", "battery", "pointing", "power", "autonomy", "timeline")
+    for name in (*figures, "heading", "progress"):
         assert (out / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    page = Path(summary["report"]).read_text()
+    assert page.count('src="data:image/png;base64,') == len(figures) + 2  # self-contained
+    # every figure's number is in the summary: Figs. 25 and 26 over the driving time
+    for angles in (summary["pointing"]["planned"], summary["pointing"]["executed"]):
+        assert sum(angles["histogram"]["percent"]) == pytest.approx(100.0, abs=0.1)
+    assert summary["pointing"]["executed"]["driving_s"] == pytest.approx(summary["driving_s"])
+    assert 0.0 <= summary["heading_error"]["mean_abs_deg"] < 15.0  # pure pursuit on the plan
+    assert summary["goals_reached"] == summary["goals_total"] == 4
+    loc = summary["localization_error_m"]
+    assert loc["median"] <= summary["ate_rmse_m"] <= loc["max"]
 
 
 def test_bag_holds_the_contract_topics(mission) -> None:  # type: ignore[no-untyped-def]

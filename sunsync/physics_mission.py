@@ -1,0 +1,657 @@
+"""A mission at physics fidelity (issue 8): the plan run in the pybullet world with the
+whole robot in the loop.
+
+The mission executive (`navigation.executive`, section 2.7.1) hands out the plan's
+route nodes one at a time; each leg to a node is driven by the navigation cycle of
+`sunsync.closed_loop` (rendered stereo through perception, the laser bumper, the
+GTSAM-fused pose, D* with arcs, the steering controller) in one world that persists
+across legs. The robot's other processes are `sunsync.onboard`'s, wired as at
+kinematic fidelity: at every navigation cycle (1.5 Hz) the records since the last go
+through the pose tracker, the executive, the health monitor, sliding autonomy and the
+scripted operator. A leg ends when the estimated pose is within the executive's
+arrival distance of the node, when the executive moves on, when the rover passed
+the node within PASS_M and is leaving it (the next leg skips it), on a replan (late,
+or short of energy: the next leg follows the new plan), at a delay, or after
+HOLD_PHYSICS_S stopped by a fault or a mode. An early arrival waits until the plan
+leaves the node. A node not reached in MAX_LEG_TRIES legs in a row ends the mission
+as stuck, where the paper's rover would call its operator.
+
+The world publishes what the kinematic world does, from its own truth: the sensors
+(`sim.physics_sensors`, through the closed loop), the power buses and telemetry
+(`sim.power_truth`: the Sun and flux from the ephemeris at mission time, panel
+shadows cast against the tiles' terrain and rocks and, beyond them, the lighting
+maps' terrain shadows, locomotion from the wheel torques), `/hardware/status` (the
+true axle limit switch and the motor currents of the drive power), `/link`
+(`sim.comm`, line of sight to the base camp) and the processes' heartbeats on
+`/diagnostics`, which carry the stereo mapper's measured valid-pixel fraction. The
+injection timeline applies as at kinematic fidelity: `datasets.injection.apply_faults`
+on every record before the robot sees it (so an injected dGPS drop-out also starves
+the fuser, and an injected laser obstacle stops the rover through its own bumper),
+and a delay holds the rover in place.
+
+Parked (waiting, charging, held, or stopped by a fault past `HOLD_PHYSICS_S`): no
+physics, only the clock and power integration, in steps of up to `PARK_STEP_S`; the
+sensors keep publishing the held state at their rates, so that the monitor's record
+ages stay fresh, and a rover stopped by a fault looks with its cameras every
+LOOK_EVERY_S (a stereo_blinded fault clears when imagery returns). The summary's
+localization error is the live fused pose the navigator used, against the true
+base_link at the same stamps (unaligned, `map`). Not modelled: the low-voltage
+disconnect of an emptied battery (the kinematic world's brown-out).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from sunsync.closed_loop import ClosedLoop, ClosedLoopConfig, LegControl
+from sunsync.datasets.bags import BagWriter, Storage
+from sunsync.datasets.bags.profiles import RecordingProfile
+from sunsync.datasets.injection import Timeline, apply_faults
+from sunsync.datasets.lighting import LightingMaps
+from sunsync.datasets.records import (
+    BumperEvent,
+    Diagnostics,
+    DiagnosticStatus,
+    HardwareStatus,
+)
+from sunsync.datasets.scenarios import Scenario
+from sunsync.datasets.sunlight import Ephemeris
+from sunsync.datasets.sunlight.table import SunTable
+from sunsync.datasets.terrain import Dem
+from sunsync.localization.fusion import FusedTrajectory
+from sunsync.localization.metrics import ate_rmse_m
+from sunsync.mission_data import MissionData
+from sunsync.navigation.executive import Replanner
+from sunsync.navigation.health import NOMINAL_BUS_V, PROCESSES
+from sunsync.onboard import Onboard
+from sunsync.plan_run import PlanningContext
+from sunsync.planning.plan import Plan
+from sunsync.sim.comm import CommLink, CommLinkConfig
+from sunsync.sim.kinematic import TruthLog
+from sunsync.sim.physics_world import PHYSICS_DT_S, WorldState
+from sunsync.sim.power_truth import PowerSeries, PowerTruth, drive_power_w
+
+FloatArray = NDArray[np.float64]
+Records = list[tuple[str, object]]
+
+PARK_STEP_S = 60.0  # mission time per parked step while all is well
+HOLD_PHYSICS_S = 20.0  # stopped this long by a fault or a mode: park instead of stepping
+STATUS_HZ = 2.0  # /hardware/status and the parked /bumper (as the kinematic world)
+HEARTBEAT_HZ = 1.0  # /diagnostics heartbeats
+MOVING_MPS = 0.05  # true ground speed above this counts as driving
+MAX_LEG_TRIES = 3  # a node not reached after this many legs in a row ends the mission
+# A node the rover came this close to and is leaving again counts as passed, and the
+# next leg drives to the node after it (the kinematic follower's PASS_M, widened: an
+# arc of at least 2.5 m radius cannot always touch a point, and circling back to it
+# would cost the schedule more than the few metres do; assumed)
+PASS_M = 6.0
+LEAVING_M = 1.0  # farther than the closest approach by this much: leaving
+LOOK_EVERY_S = 30.0  # a rover parked by a fault looks with its cameras this often
+NS_PER_S = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Where a mission slice stops early (benchmarks and tests): after `max_legs`
+    driven legs, or `duration_s` of mission time after the plan's start."""
+
+    max_legs: int | None = None
+    duration_s: float | None = None
+
+
+@dataclass
+class _Profile:
+    """Wall seconds by stage (the closed loop's stereo and map work, the robot's
+    other processes, parking) and mission seconds driven."""
+
+    drive_wall_s: float = 0.0
+    drive_mission_s: float = 0.0
+    stereo_s: float = 0.0
+    nav_cycle_s: float = 0.0
+    world_records_s: float = 0.0
+    park_wall_s: float = 0.0
+    park_mission_s: float = 0.0
+
+    def table(self, onboard_s: float) -> dict[str, float]:
+        """Wall seconds per driven mission second, by stage."""
+        per = 1.0 / max(self.drive_mission_s, 1e-9)
+        rest = self.drive_wall_s - self.stereo_s - self.nav_cycle_s - self.world_records_s
+        return {
+            "drive_realtime_factor": round(self.drive_mission_s / max(self.drive_wall_s, 1e-9), 2),
+            "stereo_s_per_s": round(self.stereo_s * per, 4),
+            "navigation_map_s_per_s": round(self.nav_cycle_s * per, 4),
+            "power_status_s_per_s": round(self.world_records_s * per, 4),
+            "physics_sensors_onboard_s_per_s": round(max(rest, 0.0) * per, 4),
+            "onboard_s_total": round(onboard_s, 2),
+            "park_realtime_factor": round(self.park_mission_s / max(self.park_wall_s, 1e-9), 1),
+        }
+
+
+@dataclass
+class _Estimates:
+    """The live fused pose at each navigation cycle, and the truth at its stamp."""
+
+    t_ns: list[int] = field(default_factory=list)
+    position_m: list[FloatArray] = field(default_factory=list)
+    quat_wxyz: list[FloatArray] = field(default_factory=list)
+    truth_m: list[FloatArray] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class PhysicsRun:
+    truth: TruthLog
+    fused: FusedTrajectory
+    ate_m: float
+    collisions: int
+    reached_final_goal: bool
+    outcome: str  # completed, stuck, time_limit, slice
+    legs: list[dict[str, Any]]
+    profile: dict[str, float]
+
+    def summary(self) -> dict[str, Any]:
+        """The physics run's own summary fields (beside `sunsync.mission._summary`'s)."""
+        return {
+            "reached_final_goal": self.reached_final_goal,
+            "outcome": self.outcome,
+            "legs_driven": len(self.legs),
+            "legs_reached": sum(1 for leg in self.legs if leg["reached"]),
+            "localization_keyframes": len(self.fused.t_ns),
+            "physics_profile": self.profile,
+            "legs": self.legs,
+        }
+
+
+class PhysicsMission:
+    """One mission's plan in one physics world; `run` drives it to the end."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        dem: Dem,
+        plan: Plan,
+        sun: SunTable,
+        lighting: LightingMaps | None,
+        onboard: Onboard,
+        timeline: Timeline,
+        bag: BagWriter,
+        seed: int,
+        config: ClosedLoopConfig | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self.dem = dem
+        self.plan = plan
+        self.sun = sun
+        self.lighting = lighting
+        self.onboard = onboard
+        self.timeline = timeline
+        self.bag = bag
+        self.start_ns = plan.start_ns
+        first, _ = onboard.executive.target(plan.start_ns)
+        if config is None:  # a leg's goal region is the executive's arrival distance
+            config = ClosedLoopConfig(goal_radius_m=onboard.executive.config.arrive_m)
+        start = (float(plan.xy_m[0, 0]), float(plan.xy_m[0, 1]))
+        self.loop = ClosedLoop(
+            scenario,
+            seed,
+            start,
+            _start_heading(plan),
+            first,
+            config,
+            bag=bag,
+            start_ns=plan.start_ns,
+        )
+        self.loop.collect = True
+        self.loop.record_filter = self._apply_faults
+        self.power = PowerTruth(scenario, sun, self.loop.world.t_ns)
+        self.comm = CommLink(CommLinkConfig.at_start(scenario), dem, scenario.site.body)
+        self.truth = TruthLog()
+        self.estimates = _Estimates()
+        self.profile = _Profile()
+        self.last_status_ns = self.loop.world.t_ns
+        self.new_plan = False  # set by a replan, read by the leg in progress
+        self.end_reason: str | None = None  # why the hook ended the leg in progress
+        self.leg_target: tuple[float, float] | None = None
+        self.closest_m = math.inf  # the estimated pose's closest approach to the leg's goal
+        self.passed: set[tuple[float, float]] = set()  # nodes passed, not touched
+        self.on_progress: Callable[[float, float], None] | None = None
+        self.held_since_ns: int | None = None
+        self.stop_ns: int | None = None
+        self._set_sun(self.loop.world.t_ns)
+
+    def _set_sun(self, t_ns: int) -> None:
+        """The Sun the cameras see: the ephemeris at mission time (not a course's)."""
+        self.loop.sun_enu = self.sun.at(np.array([t_ns], dtype=np.int64)).sun_enu[0]
+
+    # --- time and faults --------------------------------------------------------------
+
+    def mission_s(self, t_ns: int | None = None) -> float:
+        return ((self.loop.world.t_ns if t_ns is None else t_ns) - self.start_ns) / NS_PER_S
+
+    def _apply_faults(self, records: Records) -> Records:
+        return apply_faults(records, self.timeline.faults_at(self.mission_s()))
+
+    # --- the loop -----------------------------------------------------------------------
+
+    def run(
+        self,
+        until_ns: int,
+        limits: Limits,
+        on_progress: Callable[[float, float], None] | None = None,
+    ) -> PhysicsRun:
+        ex = self.onboard.executive
+        if limits.duration_s is not None:
+            until_ns = min(until_ns, self.start_ns + round(limits.duration_s * NS_PER_S))
+        self.stop_ns = until_ns
+        self.on_progress = on_progress
+        legs: list[dict[str, Any]] = []
+        tries: dict[tuple[float, float], int] = {}
+        outcome = "time_limit"
+        while self.loop.world.t_ns < until_ns:
+            t = self.loop.world.t_ns
+            self._progress()
+            if ex.node >= len(ex.route.xy_m) - 1:
+                outcome = "completed"
+                break
+            if limits.max_legs is not None and len(legs) >= limits.max_legs:
+                outcome = "slice"
+                break
+            if self.timeline.held_at(self.mission_s()) or not self.onboard.autonomy.motion_allowed:
+                self._park(until_ns, until_ns)
+                continue
+            target, hold_ns = ex.target(t)
+            if hold_ns is not None and hold_ns > t:
+                self._park(min(hold_ns, until_ns), until_ns)
+                continue
+            target = self._beyond_passed(target)
+            legs.append(self._leg(target))
+            key = (round(target[0], 1), round(target[1], 1))
+            # a leg that could not drive at all counts as a try too (no endless loop)
+            failed = legs[-1]["ended_by"] == "stuck" or self.loop.world.t_ns == t
+            tries = {key: tries.get(key, 0) + 1} if failed else {}
+            if tries.get(key, 0) >= MAX_LEG_TRIES:
+                outcome = "stuck"
+                break
+        self._flush()
+        return self._result(outcome, legs)
+
+    def _leg(self, target: tuple[float, float]) -> dict[str, Any]:
+        """Drive one leg with the closed loop; the robot's processes run at its cycles."""
+        self.bag.driving = True
+        self.new_plan = False
+        self.end_reason = None
+        self.leg_target = target
+        self.closest_m = math.inf
+        wall0, t0 = time.perf_counter(), self.loop.world.t_ns
+        res = self.loop.drive_to(target, hook=self._hook)
+        if res.reached and self.end_reason is None:
+            # the fused pose is within the arrival distance while the executive's
+            # dGPS track is not yet: the node is done, the next leg goes beyond it
+            self.passed.add(target)
+        p = self.profile
+        p.drive_wall_s += time.perf_counter() - wall0
+        p.drive_mission_s += (self.loop.world.t_ns - t0) / NS_PER_S
+        p.stereo_s += float(res.stereo_ms.sum()) / 1e3
+        p.nav_cycle_s += float(res.cycle_with_map_ms.sum()) / 1e3
+        return {
+            "target_xy_m": [round(target[0], 2), round(target[1], 2)],
+            "reached": res.reached or self.end_reason in ("waypoint", "wait", "passed"),
+            "ended_by": self.end_reason or ("goal" if res.reached else "stuck"),
+            "mission_s": round(res.mission_s, 1),
+            "distance_m": round(res.distance_m, 2),
+            "bumper_stops": res.bumper_stops,
+            "blocked_cycles": res.blocked_cycles,
+            "wall_s": round(res.wall_s, 2),
+        }
+
+    def _hook(self, states: list[WorldState], records: Records) -> LegControl:
+        """The robot's processes at one navigation cycle; whether to drive on."""
+        if not states:
+            return LegControl.DRIVE
+        s = states[-1]
+        self._log_estimate(s)
+        self._step_world_records(states, records)
+        self._set_sun(s.t_ns)
+        if self.new_plan:
+            return self._end("new_plan")
+        target, hold_ns = self.onboard.executive.target(s.t_ns)
+        if hold_ns is not None and hold_ns > s.t_ns:
+            return self._end("wait")  # arrived early: the plan leaves this node later
+        if self._beyond_passed(target) != self.leg_target:
+            return self._end("waypoint")  # the executive has moved on to the next node
+        if self._passing():
+            return self._end("passed")
+        if self.timeline.held_at(self.mission_s()):
+            return self._end("delay")
+        if self.stop_ns is not None and s.t_ns >= self.stop_ns:
+            return self._end("time_limit")
+        if self.onboard.autonomy.motion_allowed:
+            self.held_since_ns = None
+            return LegControl.DRIVE
+        if self.held_since_ns is None:
+            self.held_since_ns = s.t_ns
+        held_s = (s.t_ns - self.held_since_ns) / NS_PER_S
+        return self._end("stopped") if held_s >= HOLD_PHYSICS_S else LegControl.HOLD
+
+    def _passing(self) -> bool:
+        """The rover came within PASS_M of the leg's goal and is leaving it: passed."""
+        T = self.loop.estimated_T_map_base()
+        if T is None or self.leg_target is None:
+            return False
+        d = math.dist((float(T[0, 3]), float(T[1, 3])), self.leg_target)
+        self.closest_m = min(self.closest_m, d)
+        if self.closest_m < PASS_M and d > self.closest_m + LEAVING_M:
+            self.passed.add(self.leg_target)
+            return True
+        return False
+
+    def _beyond_passed(self, target: tuple[float, float]) -> tuple[float, float]:
+        """The executive's target, or the route node after it when it was passed."""
+        route = self.onboard.executive.route
+        k = self.onboard.executive.node + 1
+        while target in self.passed and k + 1 < len(route.xy_m):
+            k += 1
+            target = (float(route.xy_m[k, 0]), float(route.xy_m[k, 1]))
+        return target
+
+    def _end(self, reason: str) -> LegControl:
+        self.end_reason = reason
+        return LegControl.END
+
+    def _progress(self) -> None:
+        if self.on_progress is not None:
+            expected_s = (self.plan.end_ns - self.plan.start_ns) / NS_PER_S
+            self.on_progress(min(self.mission_s(), expected_s), expected_s)
+
+    def _park(self, until_ns: int, stop_ns: int) -> None:
+        """Stand still until `until_ns`, or sooner when the robot may drive again (a
+        fault cleared, an operator's promotion) or a replan arrives."""
+        self.bag.driving = False
+        self.new_plan = False
+        wall0, t0 = time.perf_counter(), self.loop.world.t_ns
+        wait_for_motion = not self.onboard.autonomy.motion_allowed or self.timeline.held_at(
+            self.mission_s()
+        )
+        last_look_ns = t0
+        while self.loop.world.t_ns < min(until_ns, stop_ns):
+            t = self.loop.world.t_ns
+            injecting = bool(self.timeline.faults_at(self.mission_s()))
+            step_s = self.onboard.step_s(injecting, t, PARK_STEP_S)
+            ahead = [b for b in self.timeline.boundaries_s() if b > self.mission_s() + 1e-9]
+            if ahead:
+                step_s = min(step_s, ahead[0] - self.mission_s())
+            step_s = min(step_s, (min(until_ns, stop_ns) - t) / NS_PER_S)
+            step_s = max(round(step_s / PHYSICS_DT_S), 1) * PHYSICS_DT_S
+            held, records = self.loop.park(step_s)
+            stopped = not self.onboard.autonomy.motion_allowed
+            if stopped and held.t_ns - last_look_ns >= LOOK_EVERY_S * NS_PER_S:
+                self.loop.look()  # so that a stereo_blinded fault can clear
+                last_look_ns = held.t_ns
+            self._step_world_records([held], records, parked_from_ns=t)
+            self._log_estimate(held)
+            self._set_sun(held.t_ns)
+            self._progress()
+            if self.new_plan:
+                break
+            free = self.onboard.autonomy.motion_allowed and not self.timeline.held_at(
+                self.mission_s()
+            )
+            if wait_for_motion and free:
+                break
+        self.held_since_ns = None
+        self.profile.park_wall_s += time.perf_counter() - wall0
+        self.profile.park_mission_s += (self.loop.world.t_ns - t0) / NS_PER_S
+
+    def _flush(self) -> None:
+        """The last records the closed loop published, through the robot."""
+        rest = self.loop.take_outbox()
+        if rest:
+            out = self.onboard.process(rest, self.loop.world.t_ns)
+            self._write(out.records)
+
+    # --- the world's other records ----------------------------------------------------
+
+    def _step_world_records(
+        self, states: list[WorldState], records: Records, parked_from_ns: int | None = None
+    ) -> None:
+        """Power, hardware status, link and heartbeats for the time the states cover
+        (while parked, the one held state from `parked_from_ns` on), faults applied;
+        then everything through the robot's processes."""
+        wall0 = time.perf_counter()
+        t_end = states[-1].t_ns
+        t_from = self.last_status_ns
+        if parked_from_ns is not None:  # one held state: sample it on the 1 Hz grid
+            grid = np.arange(
+                -(-(t_from + 1) // NS_PER_S) * NS_PER_S, t_end + 1, NS_PER_S, dtype=np.int64
+            )
+            s = states[-1]
+            n = grid.size
+            pos = np.tile(s.position_m, (n, 1))
+            quat = np.tile(s.quat_wxyz, (n, 1))
+            effort = np.zeros((n, 4))
+            speed = np.zeros((n, 4))
+        else:
+            whole = [x for x in states if x.t_ns % NS_PER_S == 0]
+            grid = np.array([x.t_ns for x in whole], dtype=np.int64)
+            pos = np.array([x.position_m for x in whole]).reshape(-1, 3)
+            quat = np.array([x.quat_wxyz for x in whole]).reshape(-1, 4)
+            effort = np.array([x.wheel_torque_nm for x in whole]).reshape(-1, 4)
+            speed = np.array([x.wheel_radps for x in whole]).reshape(-1, 4)
+        out: Records = []
+        if grid.size:
+            series = self._power(grid, pos, quat, effort, speed)
+            out += self.power.records(series)
+            out += self.comm.records(grid, pos)
+            self._log_truth(grid, pos, quat, series, parked_from_ns is not None, states)
+        out += self._status(t_from, t_end, states)
+        self.last_status_ns = t_end
+        out = self._apply_faults(out)
+        self._write(out)
+        if parked_from_ns is None:  # the driving profile's share (parking is timed apart)
+            self.profile.world_records_s += time.perf_counter() - wall0
+        result = self.onboard.process([*records, *out], t_end)
+        self._write(result.records)
+        if result.new_plan is not None:
+            self.new_plan = True
+
+    def _power(
+        self,
+        t_ns: NDArray[np.int64],
+        position_m: FloatArray,
+        quat_wxyz: FloatArray,
+        effort_nm: FloatArray,
+        wheel_radps: FloatArray,
+    ) -> PowerSeries:
+        """The buses' truth, with near shadows from the tiles' scene (once the stereo
+        renderer has built it) and far ones from the lighting maps where they cover."""
+        renderer = self.loop.camera.renderer
+        scene = None if renderer is None else renderer.scene
+        far = None
+        if self.lighting is not None:
+            covered = (t_ns >= self.lighting.t_ns[0]) & (t_ns <= self.lighting.t_ns[-1])
+            far = covered & self.lighting.shadowed_at(self.dem, t_ns, position_m[:, :2])
+        return self.power.step(t_ns, position_m, quat_wxyz, effort_nm, wheel_radps, scene, far)
+
+    def _status(self, t_from: int, t_end: int, states: list[WorldState]) -> Records:
+        """`/hardware/status` at 2 Hz (the true limit switch, motor currents of each
+        drive's power), `/bumper` clear while the rover is not commanded to move (the
+        bumper checks the arc's envelope only when moving) and heartbeats at 1 Hz with
+        the stereo mapper's latest valid fraction."""
+        out: Records = []
+        period = round(NS_PER_S / STATUS_HZ)
+        fast = np.arange(-(-(t_from + 1) // period) * period, t_end + 1, period, dtype=np.int64)
+        stamps = np.array([x.t_ns for x in states], dtype=np.int64)
+        eff = self.scenario.rover.locomotion.drive_efficiency
+        still = self.loop.command.speed_mps == 0.0
+        for t in fast.tolist():
+            k = max(int(np.searchsorted(stamps, t, side="right")) - 1, 0)
+            x = states[k]
+            a = drive_power_w(x.wheel_torque_nm, x.wheel_radps, eff) / NOMINAL_BUS_V
+            amps = (float(a[0]), float(a[1]), float(a[2]), float(a[3]))
+            out.append(
+                ("/hardware/status", HardwareStatus(t, x.limit_switch, (True,) * 4, amps, ()))
+            )
+            if still:
+                out.append(("/bumper", BumperEvent(t, "front_axle", False, None, None)))
+        beat = round(NS_PER_S / HEARTBEAT_HZ)
+        valid = self.loop.stereo_valid_fraction
+        for t in range(-(-(t_from + 1) // beat) * beat, t_end + 1, beat):
+            statuses = tuple(
+                DiagnosticStatus(
+                    p,
+                    0,
+                    "ok",
+                    "hyperion",
+                    (("heartbeat_ns", str(t)), ("stereo_valid_fraction", f"{valid:.3f}"))
+                    if p == "stereo_mapper" and valid is not None
+                    else (("heartbeat_ns", str(t)),),
+                )
+                for p in PROCESSES
+            )
+            out.append(("/diagnostics", Diagnostics(t, statuses)))
+        return out
+
+    def _write(self, records: Records) -> None:
+        for topic, record in records:
+            self.bag.write(topic, record)
+
+    # --- logs ---------------------------------------------------------------------------
+
+    def _log_truth(
+        self,
+        t_ns: NDArray[np.int64],
+        position_m: FloatArray,
+        quat_wxyz: FloatArray,
+        series: PowerSeries,
+        parked: bool,
+        states: list[WorldState],
+    ) -> None:
+        """The world's truth at 1 Hz for the report and the summary."""
+        log = self.truth
+        yaw = Rotation.from_quat(quat_wxyz, scalar_first=True).as_euler("ZYX")[:, 0]
+        if parked:
+            speed = np.zeros(len(t_ns))
+        else:
+            whole = [x for x in states if x.t_ns % NS_PER_S == 0]
+            v = np.array([np.hypot(*x.linear_velocity_mps[:2]) for x in whole])
+            speed = np.where(v > MOVING_MPS, v, 0.0)
+        log.t_ns.append(t_ns)
+        log.xyz_m.append(position_m)
+        log.yaw_rad.append(yaw)
+        log.speed_mps.append(speed)
+        log.energy_wh.append(series.energy_wh.sum(axis=1))
+        log.solar_w.append(series.array_w.sum(axis=1))
+        log.load_w.append(series.load_w)
+        log.sun_enu.append(self.sun.at(t_ns).sun_enu)
+
+    def _log_estimate(self, s: WorldState) -> None:
+        T = self.loop.estimated_T_map_base()
+        if T is None:
+            return
+        e = self.estimates
+        e.t_ns.append(s.t_ns)
+        e.position_m.append(T[:3, 3].copy())
+        e.quat_wxyz.append(Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True))
+        e.truth_m.append(np.asarray(s.position_m, dtype=np.float64).copy())
+
+    def _result(self, outcome: str, legs: list[dict[str, Any]]) -> PhysicsRun:
+        e = self.estimates
+        t = np.array(e.t_ns, dtype=np.int64)
+        xyz = np.array(e.position_m).reshape(-1, 3)
+        fused = FusedTrajectory(
+            t, xyz, np.array(e.quat_wxyz).reshape(-1, 4), np.full((len(t), 3), np.nan)
+        )
+        ate = ate_rmse_m(t, xyz, t, np.array(e.truth_m).reshape(-1, 3)) if t.size else math.nan
+        ex = self.onboard.executive
+        return PhysicsRun(
+            truth=self.truth,
+            fused=fused,
+            ate_m=ate,
+            collisions=int(self.loop.world.collision_count),
+            reached_final_goal=bool(ex.node >= len(ex.route.xy_m) - 1),
+            outcome=outcome,
+            legs=legs,
+            profile=self.profile.table(self.onboard.process_s),
+        )
+
+    def close(self) -> None:
+        self.loop.close()
+
+
+def _start_heading(plan: Plan) -> float:
+    """The plan's first driven heading (ENU yaw)."""
+    d = np.diff(plan.xy_m, axis=0)
+    moving = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) > 1e-6)
+    if moving.size == 0:
+        return float(plan.yaw_rad[0])
+    dx, dy = d[int(moving[0])]
+    return float(math.atan2(dy, dx))
+
+
+@dataclass(frozen=True)
+class PhysicsInputs:
+    """What `sunsync.mission.run_mission` hands over once the plan is made."""
+
+    scenario: Scenario
+    ctx: PlanningContext
+    plan: Plan
+    replanner: Replanner | None
+    timeline: Timeline
+    operator_channel: Path | None
+    seed: int
+    until_ns: int  # the mission is stopped at this time at the latest
+    record: RecordingProfile
+
+
+def run_physics_mission(
+    inputs: PhysicsInputs,
+    out_dir: Path,
+    bag_path: Path,
+    limits: Limits,
+    on_progress: Callable[[float, float], None] | None,
+    lap: Callable[[str], None],
+) -> tuple[MissionData, PhysicsRun, Path]:
+    """Drive the plan in the physics world, recording one bag; then the report. Returns
+    the mission's data (for `sunsync.mission._summary`), the run and the report path."""
+    from sunsync.report import write_report  # deferred: matplotlib is slow to import
+
+    sc, ctx, plan = inputs.scenario, inputs.ctx, inputs.plan
+    sun = SunTable.build(Ephemeris(), sc.site, plan.start_ns, inputs.until_ns)
+    onboard = Onboard(
+        sc, plan, inputs.replanner, ctx.frame, inputs.timeline, inputs.operator_channel
+    )
+    with BagWriter(bag_path, Storage.MCAP, inputs.record) as bag:
+        bag.write("/plan", plan.path_record())
+        bag.write("/plan/waypoints", plan.waypoints_record())
+        bag.write("/autonomy/mode", onboard.autonomy.changes[0].record())
+        mission = PhysicsMission(
+            sc, ctx.dem, plan, sun, ctx.lighting, onboard, inputs.timeline, bag, inputs.seed
+        )
+        lap("world_setup")
+        try:
+            run = mission.run(inputs.until_ns, limits, on_progress)
+        finally:
+            mission.close()
+    lap("world")
+    data = MissionData.of(
+        sc,
+        ctx.dem,
+        ctx.lighting,
+        run.truth,
+        run.fused,
+        run.ate_m,
+        onboard,
+        inputs.timeline,
+        collisions=run.collisions,
+    )
+    report_path = write_report(out_dir, data)
+    lap("report")
+    return data, run, report_path

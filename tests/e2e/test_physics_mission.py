@@ -1,0 +1,139 @@
+"""A slice of the devon-2001 mission at physics fidelity: TEMPEST's plan, its first
+leg driven by the navigation cycle in the pybullet world, the robot's processes live,
+power truth integrated, one bag."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sunsync.datasets.bags.io import read_records
+from sunsync.datasets.injection import Delay, Timeline
+from sunsync.datasets.records import (
+    BatteryState,
+    CmdArc,
+    Diagnostics,
+    ExecutiveStatus,
+    GnssFix,
+    HardwareStatus,
+    JointStates,
+    LaserScan,
+    LinkState,
+    Odometry,
+    PowerTelemetry,
+)
+
+from sunsync.mission import Fidelity, run_mission
+
+# the kinematic mission's fields (tests/e2e/test_mission.py), none null at physics
+REQUIRED = (
+    "scenario",
+    "fidelity",
+    "seed",
+    "distance_m",
+    "duration_s",
+    "wall_s",
+    "battery_start_wh",
+    "battery_end_wh",
+    "battery_min_wh",
+    "reserve_wh",
+    "autonomy_fraction",
+    "collisions",
+    "replans",
+    "faults",
+    "ate_rmse_m",
+    "bag",
+    "report",
+)
+CONTRACT = {
+    "/gnss/fix": GnssFix,
+    "/joint_states": JointStates,
+    "/wheel_odom": Odometry,
+    "/ground_truth/odometry": Odometry,
+    "/localization/odometry": Odometry,
+    "/power/bus_a": BatteryState,
+    "/power/bus_b": BatteryState,
+    "/power/telemetry": PowerTelemetry,
+    "/hardware/status": HardwareStatus,
+    "/diagnostics": Diagnostics,
+    "/link": LinkState,
+    "/scan": LaserScan,
+    "/cmd_arc": CmdArc,
+    "/executive/status": ExecutiveStatus,
+}
+
+
+@pytest.fixture(scope="module")
+def physics_slice(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    out = tmp_path_factory.mktemp("physics") / "out"
+    result = run_mission("devon-2001", out, Fidelity.PHYSICS, max_legs=1)
+    return out, result.summary
+
+
+def test_the_first_leg_reaches_its_waypoint_without_collision(physics_slice) -> None:  # type: ignore[no-untyped-def]
+    _out, s = physics_slice
+    assert s["fidelity"] == "physics"
+    assert s["outcome"] == "slice" and s["legs_driven"] == 1
+    leg = s["legs"][0]
+    assert leg["reached"], leg
+    # the first route node of devon-2001's plan is ~20 m from the start
+    assert 10.0 < s["distance_m"] < 80.0
+    assert isinstance(s["collisions"], int) and s["collisions"] == 0
+    # the live fused pose against the true base_link: dGPS at a few cm, 1.5 Hz cycles
+    assert 0.0 < s["ate_rmse_m"] < 0.3
+
+
+def test_summary_has_the_kinematic_fields_with_no_nulls(physics_slice) -> None:  # type: ignore[no-untyped-def]
+    out, s = physics_slice
+    assert json.loads((out / "summary.json").read_text()) == s
+    for key in REQUIRED:
+        assert s[key] is not None, key
+    assert s["autonomy_fraction"]["autonomous"] == 1.0  # nothing injected
+    assert s["physics_profile"]["drive_realtime_factor"] > 0.5
+
+
+def test_battery_is_integrated_while_driving(physics_slice) -> None:  # type: ignore[no-untyped-def]
+    _out, s = physics_slice
+    # full at the start; driving ~100 s draws the 75 W continuous load plus locomotion while
+    # the fixed panel charges: the energy must move, by well under 1 % of the 350 Wh
+    assert s["battery_min_wh"] < s["battery_start_wh"]
+    assert abs(s["battery_end_wh"] - s["battery_start_wh"]) < 5.0
+    assert s["battery_min_wh"] <= s["battery_end_wh"]
+    assert s["mean_solar_w"] > 0.0
+    assert s["mean_load_w"] >= 75.0  # devon-2001's continuous load alone
+
+
+def test_bag_opens_with_the_contract_types(physics_slice) -> None:  # type: ignore[no-untyped-def]
+    _out, s = physics_slice
+    seen: dict[str, int] = {}
+    energy: list[float] = []
+    for topic, _stamp, record in read_records(s["bag"], topics=CONTRACT):
+        assert isinstance(record, CONTRACT[topic]), topic
+        seen[topic] = seen.get(topic, 0) + 1
+        if topic == "/power/bus_a":
+            energy.append(record.charge_ah)
+    assert set(seen) == set(CONTRACT), set(CONTRACT) - set(seen)
+    assert np.ptp(energy) > 0.0  # bus A's charge changes over the leg
+
+
+def test_a_delay_parks_the_rover_without_physics(tmp_path: Path) -> None:
+    """An injected delay from the start: the rover stands (no physics, power only)."""
+    timeline = Timeline(delays=(Delay(0.0, 7200.0),))
+    out = tmp_path / "out"
+    s = run_mission(
+        "devon-2001", out, Fidelity.PHYSICS, timeline=timeline, duration_h=0.5, profile="minimal"
+    )
+    assert s.summary["outcome"] == "time_limit"
+    assert s.summary["legs_driven"] == 0
+    assert s.summary["distance_m"] < 0.05  # standing: only the settled pose
+    assert s.summary["driving_s"] == 0.0
+    # half an hour of 1 Hz power truth, ending at the duration limit
+    assert abs(s.summary["duration_s"] - 1800.0) <= 1.0
+    # the power truth ran while parked: the panel's input and the continuous load (the
+    # battery starts full and may stay clipped there when the panel covers the load)
+    assert s.summary["mean_solar_w"] > 0.0
+    assert s.summary["mean_load_w"] >= 75.0
+    assert s.summary["battery_end_wh"] <= s.summary["battery_start_wh"]
+    # parked time runs far faster than driving (issue 4: >= 1000x; here with the
+    # sensors' records still published and the robot's processes running)
+    assert s.summary["physics_profile"]["park_realtime_factor"] > 100.0
