@@ -75,3 +75,7 @@ class DriveCommandError(SunsyncError):
 
 class StereoWorkerError(SunsyncError):
     """The stereo renderer's worker process failed or exited."""
+
+
+class PlanFileError(SunsyncError):
+    """A saved plan file (plan.npz) that cannot be read or does not fit the mission."""

@@ -95,6 +95,10 @@ def mission_run(
         float | None,
         typer.Option(help="Physics fidelity: stop after this many hours of mission time."),
     ] = None,
+    plan: Annotated[
+        Path | None,
+        typer.Option(help="Run this saved plan (the plan.npz `sunsync plan` writes)."),
+    ] = None,
     json_out: JsonFlag = False,
 ) -> None:
     """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""
@@ -142,6 +146,7 @@ def mission_run(
             profile=record,
             max_legs=max_legs,
             duration_h=duration_h,
+            plan_file=plan,
         )
     s = result.summary
     if json_out:

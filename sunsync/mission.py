@@ -36,6 +36,7 @@ from sunsync.localization.metrics import ate_rmse_m
 from sunsync.mission_data import MissionData
 from sunsync.onboard import Onboard, bounded_replanner, drive
 from sunsync.outputs import iso_utc, write_json_atomic
+from sunsync.plan_npz import read_plan_npz
 from sunsync.plan_run import planning_context, tempest_config
 from sunsync.planning.baseline import plan_baseline
 from sunsync.planning.tempest import plan_tempest
@@ -74,12 +75,15 @@ def run_mission(
     profile: str = "mission",
     max_legs: int | None = None,
     duration_h: float | None = None,
+    plan_file: Path | None = None,
 ) -> MissionOutputs:
     """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time.
     `timeline` injects delays and faults and scripts the operator; `operator_channel`
     is a live JSON-lines command file or pipe (navigation.operator). `profile` names
     the bag's recording profile. At physics fidelity (`sunsync.physics_mission`) a
-    slice can be run: at most `max_legs` driven legs, or `duration_h` of mission time."""
+    slice can be run: at most `max_legs` driven legs, or `duration_h` of mission time.
+    `plan_file` runs a plan saved by `sunsync plan` (plan.npz) instead of planning; its
+    own planner decides whether the executive may replan (TEMPEST's may)."""
     if profile not in PROFILES:
         raise SunsyncError(f"unknown recording profile {profile!r}; choose from {sorted(PROFILES)}")
     wall0 = time.perf_counter()
@@ -104,11 +108,15 @@ def run_mission(
     dem = ctx.dem
     lap("terrain_sun_lighting")
     replanner = None
-    if planner is Planner.TEMPEST:
+    if plan_file is not None:
+        plan = read_plan_npz(plan_file, scenario.name)
+        if plan.planner == Planner.TEMPEST.value:
+            replanner = bounded_replanner(ctx, plan, tempest_config(scenario), None)
+    elif planner is Planner.TEMPEST:
         config = tempest_config(scenario)
         result = plan_tempest(scenario, dem, ctx.sun, ctx.lighting, config)
         plan = result.plan
-        replanner = bounded_replanner(ctx, result, config)
+        replanner = bounded_replanner(ctx, plan, config, result)
     else:
         plan = plan_baseline(scenario, dem, ctx.sun, lighting=ctx.lighting)
     lap("plan")

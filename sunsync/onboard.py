@@ -48,7 +48,14 @@ from sunsync.navigation.operator import JsonLinesChannel, ScriptedOperator
 from sunsync.outputs import iso_utc
 from sunsync.plan_run import PlanningContext
 from sunsync.planning.plan import Plan
-from sunsync.planning.tempest import TempestConfig, TempestResult, prepare, replan, solve
+from sunsync.planning.tempest import (
+    TempestConfig,
+    TempestResult,
+    plan_tempest,
+    prepare,
+    replan,
+    solve,
+)
 from sunsync.sim.kinematic import Chunk, KinematicWorld, TruthLog
 
 Records = list[tuple[str, object]]
@@ -228,14 +235,16 @@ class Onboard:
 
 
 def bounded_replanner(
-    ctx: PlanningContext, result: TempestResult, config: TempestConfig
+    ctx: PlanningContext, plan: Plan, config: TempestConfig, result: TempestResult | None
 ) -> Replanner:
-    """TEMPEST replanning whose new plan must end within the original plan's duration
-    from now (a fresh search over that shorter horizon); when none does, the replan
-    over the full horizon (`planning.tempest.replan` on the original result). The full
+    """TEMPEST replanning whose new plan must end within `plan`'s duration from now (a
+    fresh search over that shorter horizon); when none does, the replan over the full
+    horizon (`planning.tempest.replan` on the original search's `result`; for a plan
+    read from a file, None, the full search is run once, when first needed). The full
     horizon alone settles the reserve-clip ties by charging to its end (the TEMPEST
     docstring on finish_early), which would bring the rover home a day late."""
-    duration_ns = result.plan.end_ns - result.plan.start_ns
+    duration_ns = plan.end_ns - plan.start_ns
+    full: list[TempestResult] = [] if result is None else [result]
     sc = ctx.scenario
     m = sc.mission
 
@@ -251,7 +260,9 @@ def bounded_replanner(
                 return replan(tab, xy, t_ns, battery_wh, goal).plan
             except InfeasiblePlan:
                 pass
-        return replan(result, xy, t_ns, battery_wh, goal).plan
+        if not full:
+            full.append(plan_tempest(sc, ctx.dem, ctx.sun, ctx.lighting, config))
+        return replan(full[0], xy, t_ns, battery_wh, goal).plan
 
     return replanner
 

@@ -149,8 +149,10 @@ def run_plan(
     cache_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Plan `scenario_name` (optionally over another start window, [open, close) in ns)
-    and write plan.csv, plan.geojson, plan.png, pointing.png and summary.json."""
+    and write plan.csv, plan.geojson, plan.npz (for `mission run --plan`), plan.png,
+    pointing.png and summary.json."""
     from sunsync.plan_files import plan_waypoints, write_csv, write_geojson
+    from sunsync.plan_npz import write_plan_npz
     from sunsync.plan_report import pointing_plan_figure, snapshots_figure
     from sunsync.report import png_bytes
 
@@ -179,6 +181,7 @@ def run_plan(
     waypoints = plan_waypoints(result.plan, ctx.sun, ctx.frame, elev)
     write_csv(waypoints, out_dir / "plan.csv")
     write_geojson(waypoints, out_dir / "plan.geojson", scenario.name)
+    write_plan_npz(result.plan, scenario.name, out_dir / "plan.npz")
     write_bytes_atomic(
         out_dir / "plan.png",
         png_bytes(snapshots_figure(scenario, ctx.dem, result.plan, ctx.lighting)),
@@ -190,7 +193,14 @@ def run_plan(
     summary["lighting_and_terrain_s"] = round(context_s, 3)
     summary["files"] = {
         name: str(out_dir / name)
-        for name in ("plan.csv", "plan.geojson", "plan.png", "pointing.png", "summary.json")
+        for name in (
+            "plan.csv",
+            "plan.geojson",
+            "plan.npz",
+            "plan.png",
+            "pointing.png",
+            "summary.json",
+        )
     }
     write_json_atomic(out_dir / "summary.json", summary)
     return summary

@@ -168,7 +168,14 @@ def test_plan_on_a_user_dem_writes_every_file(tmp_path: Path) -> None:
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     s = json.loads(result.output)
-    for name in ("plan.csv", "plan.geojson", "plan.png", "pointing.png", "summary.json"):
+    for name in (
+        "plan.csv",
+        "plan.geojson",
+        "plan.npz",
+        "plan.png",
+        "pointing.png",
+        "summary.json",
+    ):
         assert (out / name).stat().st_size > 0
     assert s["battery_end_wh"] >= s["battery_start_wh"] - 1e-6  # home full (section 3)
     assert s["battery_min_wh"] >= s["reserve_wh"]
