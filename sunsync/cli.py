@@ -99,6 +99,9 @@ def mission_run(
         Path | None,
         typer.Option(help="Run this saved plan (the plan.npz `sunsync plan` writes)."),
     ] = None,
+    rerun: Annotated[
+        bool, typer.Option(help="Also write DIR/mission.rrd, the bag as a rerun recording.")
+    ] = False,
     json_out: JsonFlag = False,
 ) -> None:
     """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""
@@ -147,6 +150,7 @@ def mission_run(
             max_legs=max_legs,
             duration_h=duration_h,
             plan_file=plan,
+            rerun=rerun,
         )
     s = result.summary
     if json_out:

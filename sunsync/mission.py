@@ -76,6 +76,7 @@ def run_mission(
     max_legs: int | None = None,
     duration_h: float | None = None,
     plan_file: Path | None = None,
+    rerun: bool = False,
 ) -> MissionOutputs:
     """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time.
     `timeline` injects delays and faults and scripts the operator; `operator_channel`
@@ -83,7 +84,8 @@ def run_mission(
     the bag's recording profile. At physics fidelity (`sunsync.physics_mission`) a
     slice can be run: at most `max_legs` driven legs, or `duration_h` of mission time.
     `plan_file` runs a plan saved by `sunsync plan` (plan.npz) instead of planning; its
-    own planner decides whether the executive may replan (TEMPEST's may)."""
+    own planner decides whether the executive may replan (TEMPEST's may). `rerun` also
+    writes the bag as a rerun recording, DIR/mission.rrd (`sunsync view`'s)."""
     if profile not in PROFILES:
         raise SunsyncError(f"unknown recording profile {profile!r}; choose from {sorted(PROFILES)}")
     wall0 = time.perf_counter()
@@ -103,6 +105,21 @@ def run_mission(
     bag_path = out_dir / "mission_bag"
     if bag_path.exists():
         raise SunsyncError(f"{bag_path} exists; choose a new --out directory or remove it")
+
+    def finish(summary: dict[str, Any]) -> MissionOutputs:
+        """The bag's size, the rerun recording when asked, the timings; summary.json."""
+        summary["bag_bytes"] = sum(p.stat().st_size for p in bag_path.rglob("*") if p.is_file())
+        summary["rerun"] = None
+        if rerun:
+            from sunsync.view import view_bag  # deferred: rerun is slow to import
+
+            summary["rerun"] = view_bag(bag_path, out_dir / "mission.rrd", spawn=False)["rrd"]
+            lap("rerun")
+        summary["stage_wall_s"] = {k: round(v, 3) for k, v in stages.items()}
+        summary["wall_s"] = round(time.perf_counter() - wall0, 2)
+        summary_path = out_dir / "summary.json"
+        write_json_atomic(summary_path, summary)
+        return MissionOutputs(summary, summary_path)
 
     ctx = planning_context(scenario, cache_dir)
     dem = ctx.dem
@@ -135,12 +152,7 @@ def run_mission(
         )
         summary = _summary(data, fidelity, seed, bag_path, report_path)
         summary.update(run.summary())
-        summary["bag_bytes"] = sum(p.stat().st_size for p in bag_path.rglob("*") if p.is_file())
-        summary["stage_wall_s"] = {k: round(v, 3) for k, v in stages.items()}
-        summary["wall_s"] = round(time.perf_counter() - wall0, 2)
-        summary_path = out_dir / "summary.json"
-        write_json_atomic(summary_path, summary)
-        return MissionOutputs(summary, summary_path)
+        return finish(summary)
     world_sun = SunTable.build(Ephemeris(), scenario.site, plan.start_ns, until_ns)
     world = KinematicWorld(
         scenario,
@@ -198,14 +210,9 @@ def run_mission(
     summary = _summary(data, fidelity, seed, bag_path, report_path)
     summary["reached_final_goal"] = world.done
     summary["localization_keyframes"] = len(fused.t_ns)
-    summary["bag_bytes"] = sum(p.stat().st_size for p in bag_path.rglob("*") if p.is_file())
     stages["world"] -= onboard.process_s  # the loop's time, less the robot's own
     stages["onboard"] = onboard.process_s
-    summary["stage_wall_s"] = {k: round(v, 3) for k, v in stages.items()}
-    summary["wall_s"] = round(time.perf_counter() - wall0, 2)
-    summary_path = out_dir / "summary.json"
-    write_json_atomic(summary_path, summary)
-    return MissionOutputs(summary, summary_path)
+    return finish(summary)
 
 
 def _summary(

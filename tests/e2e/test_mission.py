@@ -40,7 +40,7 @@ def mission(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untype
     folder = tmp_path_factory.mktemp("mission")
     scenario = small_scenario(folder)
     out = folder / "out"
-    result = run_mission(str(scenario), out, seed=3)
+    result = run_mission(str(scenario), out, seed=3, rerun=True)
     return out, result
 
 
@@ -76,6 +76,14 @@ def test_summary_has_every_field_and_nulls_for_the_uncomputed(mission) -> None: 
     assert summary["goals_reached"] == summary["goals_total"] == 4
     loc = summary["localization_error_m"]
     assert loc["median"] <= summary["ate_rmse_m"] <= loc["max"]
+
+
+def test_rerun_recording_is_written_beside_the_bag(mission) -> None:  # type: ignore[no-untyped-def]
+    out, result = mission
+    rrd = out / "mission.rrd"
+    assert result.summary["rerun"] == str(rrd)
+    assert rrd.stat().st_size > 10_000  # trajectories, plan, battery and mode, not a header
+    assert not list(out.glob(".*.partial"))  # written whole, then renamed
 
 
 def test_bag_holds_the_contract_topics(mission) -> None:  # type: ignore[no-untyped-def]
