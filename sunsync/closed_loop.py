@@ -597,6 +597,9 @@ class ClosedLoop:
             self.footprint,
             self.cfg.speed_mps,
             current=self.command,
+            # the world stands still while the robot computes, so no latency to predict
+            # over (the measured compute time made same-seed drives differ)
+            latency_s=0.0,
         )
         log.with_map_ms.append((time.perf_counter() - tic) * 1e3)
         log.compute_ms.append(result.compute_s * 1e3)

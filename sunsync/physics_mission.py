@@ -41,7 +41,9 @@ disconnect of an emptied battery (the kinematic world's brown-out).
 
 from __future__ import annotations
 
+import ctypes
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -96,7 +98,32 @@ MAX_LEG_TRIES = 3  # a node not reached after this many legs in a row ends the m
 PASS_M = 6.0
 LEAVING_M = 1.0  # farther than the closest approach by this much: leaving
 LOOK_EVERY_S = 30.0  # a rover parked by a fault looks with its cameras this often
+# Freed C heap is handed back to the OS this often (mission time; see `heap_trimmer`)
+TRIM_EVERY_S = 60.0
 NS_PER_S = 1_000_000_000
+
+
+def heap_trimmer() -> Callable[[], int] | None:
+    """glibc's `malloc_trim(0)`, which returns the free pages of every malloc arena to
+    the OS; None where the C library has none (macOS, musl).
+
+    Why (issue 8: peak memory at most 3 GiB): the native libraries in the loop
+    (open3d's ray-casting scene of the tiles, about 140 MiB, rebuilt at every tile
+    change; pybullet's heightfields; the stereo matcher's and the maps' arrays)
+    allocate and free large blocks from several threads, and glibc keeps what they
+    free in its arenas, so that the resident size stays at its high-water mark.
+    Measured after 15 and 60 min of devon-2001: the garbage collector finds nothing to
+    collect, Python's own allocations grow by about 1 MiB per 2 min, iSAM2 holds
+    0.6 MiB for 1117 keyframes, and one `malloc_trim` frees 180-190 MiB of 1.6 GiB."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        trim = ctypes.CDLL(None).malloc_trim  # the C library this process runs on
+    except (OSError, AttributeError):
+        return None
+    trim.argtypes = [ctypes.c_size_t]
+    trim.restype = ctypes.c_int
+    return lambda: int(trim(0))
 
 
 @dataclass(frozen=True)
@@ -120,6 +147,7 @@ class _Profile:
     world_records_s: float = 0.0
     park_wall_s: float = 0.0
     park_mission_s: float = 0.0
+    heap_trim_s: float = 0.0
 
     def table(self, onboard_s: float) -> dict[str, float]:
         """Wall seconds per driven mission second, by stage."""
@@ -133,6 +161,7 @@ class _Profile:
             "physics_sensors_onboard_s_per_s": round(max(rest, 0.0) * per, 4),
             "onboard_s_total": round(onboard_s, 2),
             "park_realtime_factor": round(self.park_mission_s / max(self.park_wall_s, 1e-9), 1),
+            "heap_trim_s_total": round(self.heap_trim_s, 2),
         }
 
 
@@ -225,6 +254,8 @@ class PhysicsMission:
         self.on_progress: Callable[[float, float], None] | None = None
         self.held_since_ns: int | None = None
         self.stop_ns: int | None = None
+        self.trim_heap = heap_trimmer()
+        self.trimmed_ns = self.loop.world.t_ns
         self._set_sun(self.loop.world.t_ns)
 
     def _set_sun(self, t_ns: int) -> None:
@@ -319,6 +350,7 @@ class PhysicsMission:
         s = states[-1]
         self._log_estimate(s)
         self._step_world_records(states, records)
+        self._release_heap(s.t_ns)
         self._set_sun(s.t_ns)
         if self.new_plan:
             return self._end("new_plan")
@@ -362,6 +394,15 @@ class PhysicsMission:
             target = (float(route.xy_m[k, 0]), float(route.xy_m[k, 1]))
         return target
 
+    def _release_heap(self, t_ns: int) -> None:
+        """The freed C heap back to the OS every TRIM_EVERY_S (`heap_trimmer`)."""
+        if self.trim_heap is None or t_ns - self.trimmed_ns < TRIM_EVERY_S * NS_PER_S:
+            return
+        wall0 = time.perf_counter()
+        self.trim_heap()
+        self.trimmed_ns = t_ns
+        self.profile.heap_trim_s += time.perf_counter() - wall0
+
     def _end(self, reason: str) -> LegControl:
         self.end_reason = reason
         return LegControl.END
@@ -397,6 +438,7 @@ class PhysicsMission:
                 last_look_ns = held.t_ns
             self._step_world_records([held], records, parked_from_ns=t)
             self._log_estimate(held)
+            self._release_heap(held.t_ns)
             self._set_sun(held.t_ns)
             self._progress()
             if self.new_plan:
