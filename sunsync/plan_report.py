@@ -18,8 +18,7 @@ from sunsync.datasets.terrain import Dem
 from sunsync.outputs import iso_utc
 from sunsync.planning.plan import Plan
 from sunsync.report import pointing_histogram
-
-SNAPSHOTS = 6  # as Fig. 17: three rows of two
+from sunsync.report_snapshots import SNAPSHOTS, draw_rover, view_box
 
 
 def snapshots_figure(scenario: Scenario, dem: Dem, plan: Plan, lighting: LightingMaps) -> Figure:
@@ -29,13 +28,7 @@ def snapshots_figure(scenario: Scenario, dem: Dem, plan: Plan, lighting: Lightin
     fig, axes = plt.subplots(3, 2, figsize=(9, 12.5), dpi=100)
     xmin, xmax, ymin, ymax = dem.extent_xy_m
     goals = np.array(scenario.mission.goals_xy_m)
-    pad = 250.0
-    box = (
-        max(xmin, min(plan.xy_m[:, 0].min(), goals[:, 0].min()) - pad),
-        min(xmax, max(plan.xy_m[:, 0].max(), goals[:, 0].max()) + pad),
-        max(ymin, min(plan.xy_m[:, 1].min(), goals[:, 1].min()) - pad),
-        min(ymax, max(plan.xy_m[:, 1].max(), goals[:, 1].max()) + pad),
-    )
+    box = view_box(dem.extent_xy_m, np.vstack([plan.xy_m, goals]))
     arrow_m = 0.12 * (box[1] - box[0])
     normal_body = panel_normal_body(scenario.rover.geometry.panel_normal_elevation_rad)
     samples = np.linspace(0, len(plan.t_ns) - 1, SNAPSHOTS).round().astype(int)
@@ -52,20 +45,9 @@ def snapshots_figure(scenario: Scenario, dem: Dem, plan: Plan, lighting: Lightin
         ax.plot(plan.xy_m[: i + 1, 0], plan.xy_m[: i + 1, 1], color="white", lw=1.6)
         remaining = goals[int(np.searchsorted(plan.goal_sample, i, side="right")) :]
         ax.scatter(remaining[:, 0], remaining[:, 1], s=16, color="black", edgecolor="white", lw=0.5)
-        x, y = plan.xy_m[i]
-        sun = lighting.sun_enu[k]
-        sun_h = sun[:2] / max(np.hypot(*sun[:2]), 1e-9)
         normal = rotation_map_base(plan.yaw_rad[i], 0.0, 0.0) @ normal_body
         normal_h = normal[:2] / np.hypot(*normal[:2])
-        ax.plot([x, x + arrow_m * sun_h[0]], [y, y + arrow_m * sun_h[1]], color="gold", lw=2)
-        ax.plot(x + arrow_m * sun_h[0], y + arrow_m * sun_h[1], "o", color="gold", mec="black")
-        ax.annotate(
-            "",
-            xy=(x + arrow_m * normal_h[0], y + arrow_m * normal_h[1]),
-            xytext=(x, y),
-            arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 2},
-        )
-        ax.plot(x, y, "o", color="tab:red", mec="white", ms=7)
+        draw_rover(ax, plan.xy_m[i], lighting.sun_enu[k], normal_h, arrow_m)
         ax.set_xlim(box[0], box[1])
         ax.set_ylim(box[2], box[3])
         ax.set_title(

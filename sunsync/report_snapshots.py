@@ -25,6 +25,37 @@ def snapshot_times_ns(t_ns: np.ndarray) -> np.ndarray:
     return np.linspace(int(t_ns[0]), int(t_ns[-1]), SNAPSHOTS).round().astype(np.int64)
 
 
+def view_box(
+    extent_xy_m: tuple[float, float, float, float], points_xy_m: np.ndarray
+) -> tuple[float, float, float, float]:
+    """(xmin, xmax, ymin, ymax) around the points with PAD_M to spare, inside the DEM."""
+    xmin, xmax, ymin, ymax = extent_xy_m
+    return (
+        max(xmin, float(points_xy_m[:, 0].min()) - PAD_M),
+        min(xmax, float(points_xy_m[:, 0].max()) + PAD_M),
+        max(ymin, float(points_xy_m[:, 1].min()) - PAD_M),
+        min(ymax, float(points_xy_m[:, 1].max()) + PAD_M),
+    )
+
+
+def draw_rover(
+    ax: plt.Axes, xy_m: np.ndarray, sun_enu: np.ndarray, normal_h: np.ndarray, arrow_m: float
+) -> None:
+    """Fig. 17's notation at the rover (red): the horizontal Sun direction (gold, circle
+    end) and the panel normal's horizontal direction `normal_h` (black arrow)."""
+    x, y = float(xy_m[0]), float(xy_m[1])
+    sun_h = sun_enu[:2] / max(float(np.hypot(*sun_enu[:2])), 1e-9)
+    ax.plot([x, x + arrow_m * sun_h[0]], [y, y + arrow_m * sun_h[1]], color="gold", lw=2)
+    ax.plot(x + arrow_m * sun_h[0], y + arrow_m * sun_h[1], "o", color="gold", mec="black")
+    ax.annotate(
+        "",
+        xy=(x + arrow_m * normal_h[0], y + arrow_m * normal_h[1]),
+        xytext=(x, y),
+        arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 2},
+    )
+    ax.plot(x, y, "o", color="tab:red", mec="white", ms=7)
+
+
 def _mode_at(changes: tuple[ModeChange, ...], t_ns: int) -> str:
     times = np.array([c.t_ns for c in changes], dtype=np.int64)
     return changes[max(int(np.searchsorted(times, t_ns, side="right")) - 1, 0)].mode.value
@@ -44,13 +75,7 @@ def executed_snapshots_figure(data: MissionData) -> Figure:
     goals = np.asarray(data.scenario.mission.goals_xy_m, dtype=np.float64)
     reached = goal_reached_ns(data)
     xmin, xmax, ymin, ymax = dem.extent_xy_m
-    allxy = np.vstack([xy, goals, *(p.xy_m for _, p in data.plans)])
-    box = (
-        max(xmin, allxy[:, 0].min() - PAD_M),
-        min(xmax, allxy[:, 0].max() + PAD_M),
-        max(ymin, allxy[:, 1].min() - PAD_M),
-        min(ymax, allxy[:, 1].max() + PAD_M),
-    )
+    box = view_box(dem.extent_xy_m, np.vstack([xy, goals, *(p.xy_m for _, p in data.plans)]))
     arrow_m = 0.12 * (box[1] - box[0])
     fig, axes = plt.subplots(3, 2, figsize=(9, 12.5), dpi=90)
     for ax, when in zip(axes.ravel(), snapshot_times_ns(t), strict=True):
@@ -71,19 +96,8 @@ def executed_snapshots_figure(data: MissionData) -> Figure:
         ax.plot(xy[: i + 1, 0], xy[: i + 1, 1], color="white", lw=1.6)
         left = goals[(reached < 0) | (reached > when)]
         ax.scatter(left[:, 0], left[:, 1], s=18, color="black", edgecolor="white", lw=0.6)
-        x, y = xy[i]
-        sun = lighting.sun_enu[k]
-        sun_h = sun[:2] / max(float(np.hypot(*sun[:2])), 1e-9)
         normal_h = np.array([-np.sin(yaw[i]), np.cos(yaw[i])])  # 90 deg left of travel
-        ax.plot([x, x + arrow_m * sun_h[0]], [y, y + arrow_m * sun_h[1]], color="gold", lw=2)
-        ax.plot(x + arrow_m * sun_h[0], y + arrow_m * sun_h[1], "o", color="gold", mec="black")
-        ax.annotate(
-            "",
-            xy=(x + arrow_m * normal_h[0], y + arrow_m * normal_h[1]),
-            xytext=(x, y),
-            arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 2},
-        )
-        ax.plot(x, y, "o", color="tab:red", mec="white", ms=7)
+        draw_rover(ax, xy[i], lighting.sun_enu[k], normal_h, arrow_m)
         ax.set_xlim(box[0], box[1])
         ax.set_ylim(box[2], box[3])
         hours = (when - data.start_ns) / 3.6e12

@@ -9,6 +9,15 @@ from sunsync.datasets import scenarios
 
 DEVON = Path(__file__).resolve().parents[1] / "datasets" / "scenario_files" / "devon-2001.toml"
 
+# the fields every mission's summary.json has (README's table), at either fidelity
+MISSION_SUMMARY_FIELDS = frozenset(
+    {
+        "scenario", "fidelity", "seed", "distance_m", "duration_s", "wall_s",
+        "battery_start_wh", "battery_end_wh", "battery_min_wh", "reserve_wh",
+        "autonomy_fraction", "collisions", "replans", "faults", "ate_rmse_m", "bag", "report",
+    }
+)  # fmt: skip
+
 # a 4-leg, ~1.2 km clockwise circuit from the devon-2001 start
 SMALL_GOALS = "[[700.0, -1000.0], [560.0, -760.0], [820.0, -640.0], [919.0, -919.0]]"
 

@@ -8,31 +8,11 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from scenario_helpers import small_scenario
+from scenario_helpers import MISSION_SUMMARY_FIELDS, small_scenario
 from sunsync.datasets.bags.info import bag_info
 from sunsync.datasets.bags.io import read_records
 
 from sunsync.mission import run_mission
-
-REQUIRED = {
-    "scenario",
-    "fidelity",
-    "seed",
-    "distance_m",
-    "duration_s",
-    "wall_s",
-    "battery_start_wh",
-    "battery_end_wh",
-    "battery_min_wh",
-    "reserve_wh",
-    "autonomy_fraction",
-    "collisions",
-    "replans",
-    "faults",
-    "ate_rmse_m",
-    "bag",
-    "report",
-}
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +28,7 @@ def test_summary_has_every_field_and_nulls_for_the_uncomputed(mission) -> None: 
     out, result = mission
     summary = json.loads((out / "summary.json").read_text())
     assert summary == result.summary
-    assert set(summary) >= REQUIRED
+    assert set(summary) >= MISSION_SUMMARY_FIELDS
     assert summary["collisions"] is None  # the kinematic world has no contact model
     # nothing injected: autonomous all the way, no replan, no fault
     assert summary["autonomy_fraction"] == {

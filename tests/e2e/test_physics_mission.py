@@ -3,6 +3,7 @@ leg driven by the navigation cycle in the pybullet world, the robot's processes 
 power truth integrated, one bag."""
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,26 +26,9 @@ from sunsync.datasets.records import (
 
 from sunsync.mission import Fidelity, run_mission
 
-# the kinematic mission's fields (tests/e2e/test_mission.py), none null at physics
-REQUIRED = (
-    "scenario",
-    "fidelity",
-    "seed",
-    "distance_m",
-    "duration_s",
-    "wall_s",
-    "battery_start_wh",
-    "battery_end_wh",
-    "battery_min_wh",
-    "reserve_wh",
-    "autonomy_fraction",
-    "collisions",
-    "replans",
-    "faults",
-    "ate_rmse_m",
-    "bag",
-    "report",
-)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from scenario_helpers import MISSION_SUMMARY_FIELDS
+
 CONTRACT = {
     "/gnss/fix": GnssFix,
     "/joint_states": JointStates,
@@ -86,7 +70,7 @@ def test_the_first_leg_reaches_its_waypoint_without_collision(physics_slice) -> 
 def test_summary_has_the_kinematic_fields_with_no_nulls(physics_slice) -> None:  # type: ignore[no-untyped-def]
     out, s = physics_slice
     assert json.loads((out / "summary.json").read_text()) == s
-    for key in REQUIRED:
+    for key in MISSION_SUMMARY_FIELDS:
         assert s[key] is not None, key
     assert s["autonomy_fraction"]["autonomous"] == 1.0  # nothing injected
     assert s["physics_profile"]["drive_realtime_factor"] > 0.5
