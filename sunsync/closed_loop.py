@@ -44,12 +44,12 @@ import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from sunsync.closed_loop_result import ClosedLoopResult, heading_errors_rad
 from sunsync.course_rocks import add_course_rocks
 from sunsync.datasets.bags import BagWriter
 from sunsync.datasets.geodesy import EnuFrame
@@ -144,73 +144,6 @@ class ClosedLoopConfig:
     traversability: TraversabilityParams = field(default_factory=TraversabilityParams)
     stereo: StereoParams = field(default_factory=StereoParams)
     bumper: BumperParams = field(default_factory=BumperParams)
-
-
-@dataclass(frozen=True, eq=False)
-class ClosedLoopResult:
-    reached: bool
-    final_distance_m: float  # true base_link to goal
-    collisions: int
-    bumper_stops: int
-    blocked_cycles: int
-    cycles: int
-    mission_s: float
-    driving_s: float
-    distance_m: float
-    heading_error_deg: float  # mean |heading - bearing to goal| over driving time (Fig. 25)
-    heading_errors_deg: FloatArray  # per driving tick, for histograms
-    cycle_compute_ms: FloatArray  # navigation_cycle's own work per cycle
-    cycle_with_map_ms: FloatArray  # plus traversability update and paste
-    stereo_ms: FloatArray  # render + stereo matching per cycle (excluded from the above)
-    pose_error_m: FloatArray  # |estimated - true| base_link xy at each cycle
-    path_xy_m: FloatArray  # true base_link per tick
-    setup_s: float
-    wall_s: float
-
-    @property
-    def realtime_factor(self) -> float:
-        """Mission seconds per wall second of the loop (world construction excluded)."""
-        return self.mission_s / max(self.wall_s - self.setup_s, 1e-9)
-
-    def summary(self) -> dict[str, Any]:
-        def med(a: FloatArray) -> float | None:
-            return float(np.median(a)) if a.size else None
-
-        def p95(a: FloatArray) -> float | None:
-            return float(np.percentile(a, 95)) if a.size else None
-
-        return {
-            "reached": self.reached,
-            "final_distance_m": self.final_distance_m,
-            "collisions": self.collisions,
-            "bumper_stops": self.bumper_stops,
-            "blocked_cycles": self.blocked_cycles,
-            "cycles": self.cycles,
-            "mission_s": self.mission_s,
-            "driving_s": self.driving_s,
-            "distance_m": self.distance_m,
-            "heading_error_deg": self.heading_error_deg,
-            "cycle_compute_ms_median": med(self.cycle_compute_ms),
-            "cycle_compute_ms_p95": p95(self.cycle_compute_ms),
-            "cycle_with_map_ms_median": med(self.cycle_with_map_ms),
-            "stereo_ms_median": med(self.stereo_ms),
-            "pose_error_m_median": med(self.pose_error_m),
-            "pose_error_m_max": float(self.pose_error_m.max()) if self.pose_error_m.size else None,
-            "setup_s": self.setup_s,
-            "wall_s": self.wall_s,
-            "realtime_factor": self.realtime_factor,
-        }
-
-
-def wrap_rad(a: FloatArray | float) -> Any:
-    return np.angle(np.exp(1j * np.asarray(a)))
-
-
-def heading_errors_rad(path_xy_yaw: FloatArray, goal_xy_m: tuple[float, float]) -> FloatArray:
-    """|heading - bearing to the goal| per pose (N, 3), in [0, pi]."""
-    p = np.asarray(path_xy_yaw, dtype=np.float64).reshape(-1, 3)
-    bearing = np.arctan2(goal_xy_m[1] - p[:, 1], goal_xy_m[0] - p[:, 0])
-    return np.asarray(np.abs(wrap_rad(p[:, 2] - bearing)), dtype=np.float64)
 
 
 def body_line(scenario: Scenario) -> Footprint:
@@ -416,7 +349,7 @@ class ClosedLoop:
             self.wall0, self.setup_s = time.perf_counter(), 0.0
             self.log = _Log()
             self.blocked_run = 0
-            T = self._estimated_T_map_base()
+            T = self.estimated_T_map_base()
             here = (float(T[0, 3]), float(T[1, 3])) if T is not None else self.goal_xy_m
             self._plan_leg(here, goal_xy_m)  # a fresh D* also when retrying a goal
         self.legs += 1
@@ -504,7 +437,7 @@ class ClosedLoop:
         """One stereo pair rendered and matched where the rover stands, without a
         navigation cycle: the stereo mapper's valid fraction now (a parked rover
         waiting for imagery to return, section 2.8). None before the first pose."""
-        T_map_base = self._estimated_T_map_base()
+        T_map_base = self.estimated_T_map_base()
         if T_map_base is None or self.joint is None:
             return self.stereo_valid_fraction
         left, right, left_info, right_info = stereo_pair(
@@ -520,7 +453,8 @@ class ClosedLoop:
 
     def estimated_T_map_base(self) -> FloatArray | None:
         """The fused pose now (never ground truth); None before the first keyframe."""
-        return self._estimated_T_map_base()
+        got = self.pose.current()
+        return None if got is None else got[1]
 
     def _drive_tick(self, s: WorldState, tick_s: float) -> None:
         """The steering controller at its rate, from the measured axle angle."""
@@ -558,14 +492,10 @@ class ClosedLoop:
             self._write(out)
         return pending[-1]
 
-    def _estimated_T_map_base(self) -> FloatArray | None:
-        got = self.pose.current()
-        return None if got is None else got[1]
-
     def _cycle(self, s: WorldState) -> bool:
         """Table 3 once; True when the estimated pose has reached the goal."""
         log = self.log
-        T_map_base = self._estimated_T_map_base()
+        T_map_base = self.estimated_T_map_base()
         if T_map_base is None or self.joint is None or s.t_ns < self.backup_until_ns:
             return False
         x, y, yaw = float(T_map_base[0, 3]), float(T_map_base[1, 3]), yaw_of(T_map_base)
@@ -662,7 +592,7 @@ class ClosedLoop:
 
     def _block_return(self, event: BumperEvent) -> None:
         """The bumper's nearest return, through the estimated pose, into the grid."""
-        T_map_base = self._estimated_T_map_base()
+        T_map_base = self.estimated_T_map_base()
         r = event.nearest_range_m
         if T_map_base is None or self.joint is None or r is None:
             return

@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from sunsync.closed_loop import ClosedLoopConfig, ClosedLoopResult, run_closed_loop
+from sunsync.closed_loop import ClosedLoopConfig, run_closed_loop
+from sunsync.closed_loop_result import ClosedLoopResult
 from sunsync.course_rocks import (
     COVERAGE_CELL_M,
     corridor_ground,

@@ -15,12 +15,8 @@ from sunsync.perception.traversability import TraversabilityMap, TraversabilityP
 from sunsync.sim.rocks import Rocks, form_vertices_m, rock_forms
 from sunsync.sim.tiles import TileSpec
 
-from sunsync.closed_loop import (
-    ClosedLoopConfig,
-    heading_errors_rad,
-    run_closed_loop,
-    steering_command,
-)
+from sunsync.closed_loop import ClosedLoopConfig, run_closed_loop, steering_command
+from sunsync.closed_loop_result import heading_errors_rad
 from sunsync.course_rocks import corridor_ground, course_rocks, covered_fraction
 
 
