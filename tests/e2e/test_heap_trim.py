@@ -1,4 +1,4 @@
-"""The physics mission's heap trimmer (`sunsync.physics_mission.heap_trimmer`) hands
+"""The physics mission's heap trimmer (`sunsync.heap.heap_trimmer`) hands
 freed C heap back to the OS: blocks freed in the middle of the heap stay resident
 until it runs (glibc keeps them in its arena), and leave with it."""
 
@@ -9,7 +9,7 @@ import sys
 import psutil
 import pytest
 
-from sunsync.physics_mission import heap_trimmer
+from sunsync.heap import heap_trimmer
 
 BLOCK_B = 100_000  # below glibc's 128 KiB mmap threshold: served from the heap
 BLOCKS = 400  # 40 MB, well above the process's RSS noise between two readings
