@@ -11,6 +11,13 @@ process; wall time is measured around it (imports excluded), peak memory is this
 process's maximum resident set. `--duration-h` / `--max-legs` run a physics slice
 (the wall-time target then scales with the slice's mission time). With `--json` it
 prints one JSON object: the rows, and the mission's summary.json.
+
+With an injected timeline the table also checks issue 8's replanning figures: the
+executive replanned (>= 1 replan after a delay), no operator command, and the driven
+distance against the plans' (info). The second experiment with its 3-hour delay:
+
+    .venv/bin/python benchmarks/mission.py --scenario devon-2001-long \
+        --inject examples/inject/delay-3h.toml
 """
 
 from __future__ import annotations
@@ -49,6 +56,8 @@ def run(args: argparse.Namespace, out_dir: Path) -> dict[str, Any]:
     wall_s = time.perf_counter() - t0
     peak_rss_bytes = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
     rows = figure_rows(summary, wall_s, peak_rss_bytes)
+    if timeline is not None:
+        rows += replan_rows(summary, bool(timeline.delays), bool(timeline.operator))
     return {
         "benchmark": "mission",
         "scenario": args.scenario,
@@ -60,6 +69,39 @@ def run(args: argparse.Namespace, out_dir: Path) -> dict[str, Any]:
         "all_passed": all(r.passed is not False for r in rows),
         "summary": summary,
     }
+
+
+def replan_rows(summary: dict[str, Any], delayed: bool, scripted: bool) -> list[Any]:
+    """Issue 8's "replanned automatically" figures for a run with an injected timeline
+    (`delayed`: it holds the rover; `scripted`: it scripts operator commands)."""
+    from sunsync.mission_targets import FigureRow
+
+    s = summary
+    driven_m = float(s["distance_m"])
+    planned_m = float(s["plan"]["distance_m"])  # the first plan's whole circuit
+    return [
+        FigureRow(
+            "replans",
+            s["replans"],
+            "",
+            ">= 1 (a delay was injected)" if delayed else "(info: no delay injected)",
+            bool(s["replans"] >= 1) if delayed else None,
+        ),
+        FigureRow(
+            "operator commands",
+            s["operator_commands"],
+            "",
+            "(info: the timeline scripts the operator)" if scripted else "0 (nobody acted)",
+            None if scripted else bool(s["operator_commands"] == 0),
+        ),
+        FigureRow(
+            "distance driven / first plan's",
+            round(driven_m / planned_m, 3) if planned_m > 0 else None,
+            "",
+            f"(info: first plan {planned_m:.0f} m; a replan changes the route)",
+            None,
+        ),
+    ]
 
 
 def main() -> None:

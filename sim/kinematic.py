@@ -50,6 +50,12 @@ ARRIVAL_M = 0.5  # a wait point or the final goal counts as reached within this 
 # short manoeuvre it would drive; at v / R_min = 0.25 / 2.5 m it takes about 30 s per 180 deg.
 TURN_RATE_RADPS = 0.1
 PASS_M = 3.0  # a wait point passed within this distance counts as reached
+# Leaving a stop with the route more than this far off the bow, the rover first turns on
+# the spot toward it (the charge-heading stand-in again) rather than loop at the tightest
+# axle angle: a plan that faced the Sun for a one-step wait between two drives would
+# otherwise cost a ~11 m U-turn loop and ~50 s per wait (devon-2001-long after a 3 h
+# delay: 136 such waits, 1.5 km). Pure pursuit's arcs handle smaller angles (assumed).
+DEPART_TURN_RAD = np.pi / 4.0
 DENSIFY_M = 1.0  # route points are at most this far apart for the follower (< LOOKAHEAD_M)
 STATUS_HZ = 2.0  # /bumper and /hardware/status: faster than the 1.5 Hz navigation cycle
 HEARTBEAT_HZ = 1.0  # /diagnostics heartbeats and /link
@@ -104,6 +110,7 @@ class _FollowState:
     axle_rad: float
     path_index: int
     done: bool = False
+    speed_mps: float = 0.0  # at the last step: 0 while standing (waits, holds, turns)
 
 
 @njit(cache=True)
@@ -127,11 +134,15 @@ def _follow(
     arrival: float,
     turn_rate: float,
     hold: bool,
+    v_prev: float,
+    depart_turn: float,
 ) -> tuple[FloatArray, int, bool]:
     """Integrate n_steps of the schedule: pure pursuit along the route at each sample's
     speed; at a sample whose speed is 0 (wait or charge) stand until the plan's time for
     the next sample, turning in place toward that sample's heading at `turn_rate`. With
-    `hold` (power cut) stand still. Returns rows (x, y, yaw, axle, axle_desired, speed,
+    `hold` (power cut) stand still. Leaving a stop (`v_prev`, the speed at the step before,
+    is 0) with the pursuit target more than `depart_turn` off the bow, turn on the spot
+    toward it first. Returns rows (x, y, yaw, axle, axle_desired, speed,
     yaw_rate, path_index) after each step, the path index reached, and whether the end was."""
     out = np.empty((n_steps, 8))
     n = path_xy.shape[0]
@@ -187,32 +198,45 @@ def _follow(
                 if stop == n - 1:
                     done = True
             else:
-                v = path_speed[min(idx, n - 2)]
                 tx = path_xy[target, 0] - x
                 ty = path_xy[target, 1] - y
                 alpha = (np.arctan2(ty, tx) - yaw + np.pi) % (2.0 * np.pi) - np.pi
-                if np.cos(alpha) < 0.0:
-                    # the target is behind (a route doubling back after a charge faced
-                    # the other way): pure pursuit's sin(alpha) vanishes at alpha = pi,
-                    # which would drive straight away from the route, so turn toward
-                    # the target as tightly as the axle allows
-                    desired = max_axle if alpha >= 0.0 else -max_axle
+                standing = v_prev == 0.0
+                v = path_speed[min(idx, n - 2)]
+                if standing and abs(alpha) > depart_turn:
+                    # leaving a stop (a wait or charge that faced the Sun, a hold) with the
+                    # route well off the bow: turn on the spot toward it, the same stand-in
+                    # manoeuvre as turning into the charge heading, instead of driving a
+                    # U-turn loop at the tightest axle angle
+                    v = 0.0
+                    yaw_rate = max(-turn_rate, min(turn_rate, alpha / dt))
+                    vy = yaw_rate * axle_sep / 2.0
+                    x -= vy * np.sin(yaw) * dt
+                    y += vy * np.cos(yaw) * dt
+                    yaw += yaw_rate * dt
                 else:
-                    dist = max(np.hypot(tx, ty), 1e-6)
-                    kappa = 2.0 * np.sin(alpha) / max(dist, lookahead)
-                    half = min(abs(kappa) * axle_sep / 2.0, 0.999)
-                    desired = np.arctan(kappa * axle_sep / np.sqrt(1.0 - half * half))
-                    desired = min(max(desired, -max_axle), max_axle)
-                axle += (desired - axle) * (1.0 - np.exp(-dt / tau))
-                shape = np.sqrt(np.cos(axle) ** 2 + np.sin(axle) ** 2 / 4.0)
-                yaw_rate = v * np.sin(axle) / (axle_sep * shape)
-                vx = v * np.cos(axle) / shape
-                vy = yaw_rate * axle_sep / 2.0
-                c = np.cos(yaw)
-                s = np.sin(yaw)
-                x += (vx * c - vy * s) * dt
-                y += (vx * s + vy * c) * dt
-                yaw += yaw_rate * dt
+                    if np.cos(alpha) < 0.0:
+                        # the target is behind (a route doubling back after a charge faced
+                        # the other way): pure pursuit's sin(alpha) vanishes at alpha = pi,
+                        # which would drive straight away from the route, so turn toward
+                        # the target as tightly as the axle allows
+                        desired = max_axle if alpha >= 0.0 else -max_axle
+                    else:
+                        dist = max(np.hypot(tx, ty), 1e-6)
+                        kappa = 2.0 * np.sin(alpha) / max(dist, lookahead)
+                        half = min(abs(kappa) * axle_sep / 2.0, 0.999)
+                        desired = np.arctan(kappa * axle_sep / np.sqrt(1.0 - half * half))
+                        desired = min(max(desired, -max_axle), max_axle)
+                    axle += (desired - axle) * (1.0 - np.exp(-dt / tau))
+                    shape = np.sqrt(np.cos(axle) ** 2 + np.sin(axle) ** 2 / 4.0)
+                    yaw_rate = v * np.sin(axle) / (axle_sep * shape)
+                    vx = v * np.cos(axle) / shape
+                    vy = yaw_rate * axle_sep / 2.0
+                    c = np.cos(yaw)
+                    s = np.sin(yaw)
+                    x += (vx * c - vy * s) * dt
+                    y += (vx * s + vy * c) * dt
+                    yaw += yaw_rate * dt
         out[k, 0] = x
         out[k, 1] = y
         out[k, 2] = yaw
@@ -221,6 +245,7 @@ def _follow(
         out[k, 5] = v
         out[k, 6] = yaw_rate
         out[k, 7] = idx
+        v_prev = v
     return out, idx, done
 
 
@@ -394,6 +419,8 @@ class KinematicWorld:
             ARRIVAL_M,
             TURN_RATE_RADPS,
             hold,
+            s.speed_mps,
+            DEPART_TURN_RAD,
         )
         if done:  # keep the steps up to and including arrival at the route's end
             last = len(self.path_xy_m) - 1
@@ -416,6 +443,7 @@ class KinematicWorld:
             float(rows[-1, 3]),
             int(rows[-1, 7]),
             done,
+            float(rows[-1, 5]),
         )
         self.t_ns = int(t[-1])
         if power.t_ns.size:  # a step shorter than a second may hold no 1 Hz sample
