@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 from sunsync.datasets.errors import FusionError
-from sunsync.localization.fusion import FusedTrajectory, FusionConfig
+from sunsync.localization.fusion import FusedTrajectory, FusionConfig, lm_params
 from sunsync.localization.graph import KeyframeGraph, X, pose_covariance_world
 from sunsync.localization.keyframes import select_keyframes_all
 from sunsync.localization.streams import Streams, nearest_within
@@ -129,9 +129,7 @@ def fuse_streams(
     `covariance_t_ns` (None: every keyframe; an empty sequence: none)."""
     kt = keyframe_stamps(streams, config)
     graph, values, _ = build_graph(streams, config, kt)
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(50)
-    result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(config, 50)).optimize()
     return extract(result, kt, streams, graph, covariance_t_ns)
 
 

@@ -78,6 +78,12 @@ class FusionConfig:
     initial_velocity_window_s: float = 2.0  # GNSS track used for the first velocity (no odometry)
     min_samples: int = 10  # fewer samples than this in every motion stream: too little to fuse
     min_span_s: float = 1.0
+    # Levenberg-Marquardt stops when an iteration lowers the cost by less than this
+    # fraction. GTSAM's default, 1e-5, let the 24-hour devon-2001 mission (27 541 keyframes,
+    # 82 580 factors) run 33 iterations, 29 of them trading ~1 of a cost of 26 000 back and
+    # forth as fixes crossed the Huber threshold; at 1e-4 it stops after 4, the poses within
+    # 6 mm (0.4 mm rms) of the 33-iteration result and the ATE the same to 0.01 mm.
+    lm_relative_error_tol: float = 1e-4  # fuse_batch and batch.fuse_streams
 
 
 @dataclass(frozen=True)
@@ -132,14 +138,61 @@ class FusedTrajectory:
         return out
 
 
-def _odom_arrays(odom: Sequence[Odometry]) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
-    t = np.array([o.t_ns for o in odom], dtype=np.int64)
-    xy = np.array([o.position_m[:2] for o in odom], dtype=np.float64)
-    q = np.array([o.quat_wxyz for o in odom], dtype=np.float64)
-    yaw = np.arctan2(
-        2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2)
-    )
-    return t, xy, yaw
+@dataclass(frozen=True)
+class OdometryTrack:
+    """Planar wheel odometry as arrays: what fusion reads of /wheel_odom."""
+
+    t_ns: NDArray[np.int64]
+    xy_m: FloatArray  # (N, 2) in odom
+    yaw_rad: FloatArray
+
+    @classmethod
+    def of(cls, odom: Sequence[Odometry]) -> OdometryTrack:
+        t = np.array([o.t_ns for o in odom], dtype=np.int64)
+        xy = np.array([o.position_m[:2] for o in odom], dtype=np.float64).reshape(-1, 2)
+        q = np.array([o.quat_wxyz for o in odom], dtype=np.float64).reshape(-1, 4)
+        yaw = np.arctan2(
+            2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2)
+        )
+        return cls(t, xy, yaw)
+
+    @classmethod
+    def concat(cls, tracks: Sequence[OdometryTrack]) -> OdometryTrack:
+        if not tracks:
+            return cls(np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0))
+        return cls(
+            np.concatenate([k.t_ns for k in tracks]),
+            np.concatenate([k.xy_m for k in tracks]),
+            np.concatenate([k.yaw_rad for k in tracks]),
+        )
+
+
+@dataclass(frozen=True)
+class GnssTrack:
+    """GNSS fixes as arrays: what fusion reads of /gnss/fix."""
+
+    t_ns: NDArray[np.int64]
+    lla: FloatArray  # (N, 3) latitude deg, longitude deg, altitude m
+    variance_m2: FloatArray  # (N, 3) the covariance's diagonal (east, north, up)
+
+    @classmethod
+    def of(cls, gnss: Sequence[GnssFix]) -> GnssTrack:
+        t = np.array([g.t_ns for g in gnss], dtype=np.int64)
+        lla = np.array(
+            [(g.latitude_deg, g.longitude_deg, g.altitude_m) for g in gnss], dtype=np.float64
+        ).reshape(-1, 3)
+        cov = np.array([g.position_covariance_m2 for g in gnss], dtype=np.float64)
+        return cls(t, lla, cov.reshape(-1, 9)[:, [0, 4, 8]])
+
+    @classmethod
+    def concat(cls, tracks: Sequence[GnssTrack]) -> GnssTrack:
+        if not tracks:
+            return cls(np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+        return cls(
+            np.concatenate([k.t_ns for k in tracks]),
+            np.concatenate([k.lla for k in tracks]),
+            np.concatenate([k.variance_m2 for k in tracks]),
+        )
 
 
 def select_keyframes(
@@ -188,21 +241,27 @@ def fuse_batch(
     """The smoothed trajectory of base_link in `map` at the keyframes. The mission's
     GNSS comes at 1 Hz and keyframes are anchored on fixes, so by default this keeps
     keyframes at 1 Hz. (`sensor_set.fuse` is the general entry point.)"""
+    return fuse_tracks(GnssTrack.of(gnss), OdometryTrack.of(odom), frame, config)
+
+
+def fuse_tracks(
+    gnss: GnssTrack,
+    odom: OdometryTrack,
+    frame: EnuFrame,
+    config: FusionConfig | None = None,
+) -> FusedTrajectory:
+    """`fuse_batch` on the streams as arrays (a mission gathers them chunk by chunk
+    rather than keep a day of records)."""
     cfg = config or FusionConfig(keyframe_rate_hz=1.0)
-    if len(odom) < 2 or len(gnss) < 2:
+    if len(odom.t_ns) < 2 or len(gnss.t_ns) < 2:
         raise ValueError("fusion needs at least two odometry messages and two GNSS fixes")
-    t, xy, yaw = _odom_arrays(odom)
-    g_t = np.array([g.t_ns for g in gnss], dtype=np.int64)
+    t, xy, yaw = odom.t_ns, odom.xy_m, odom.yaw_rad
+    g_t = gnss.t_ns
     keys = select_keyframes(t, xy, cfg, anchor_t_ns=np.sort(g_t))
     kt, kxy, kyaw = t[keys], xy[keys], yaw[keys]
 
-    g_enu = frame.to_enu(
-        np.array([g.latitude_deg for g in gnss]),
-        np.array([g.longitude_deg for g in gnss]),
-        np.array([g.altitude_m for g in gnss]),
-    )
-    g_var = np.array([np.diag(np.reshape(g.position_covariance_m2, (3, 3))) for g in gnss])
-    g_sigma = np.sqrt(np.maximum(g_var, cfg.gnss_floor_m**2))
+    g_enu = frame.to_enu(gnss.lla[:, 0], gnss.lla[:, 1], gnss.lla[:, 2])
+    g_sigma = np.sqrt(np.maximum(gnss.variance_m2, cfg.gnss_floor_m**2))
 
     # Initial values: positions from GNSS interpolated at the keyframes (odometry drifts
     # over hours); headings from odometry turned by the one rotation that best maps its
@@ -268,9 +327,7 @@ def fuse_batch(
         noise = gtsam.noiseModel.Robust.Create(huber, gtsam.noiseModel.Diagonal.Sigmas(g_sigma[i]))
         graph.add(gtsam.GPSFactor(int(nearest[i]), gtsam.Point3(*g_enu[i]), noise))
 
-    result = gtsam.LevenbergMarquardtOptimizer(
-        graph, values, gtsam.LevenbergMarquardtParams()
-    ).optimize()
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(cfg)).optimize()
     marginals = gtsam.Marginals(graph, result)
     pos = np.empty((len(keys), 3))
     rot = np.empty((len(keys), 3, 3))
@@ -284,6 +341,14 @@ def fuse_batch(
         sigma[k] = np.sqrt(np.diag(rot[k] @ cov_body @ rot[k].T))
     quat = Rotation.from_matrix(rot).as_quat(scalar_first=True)
     return FusedTrajectory(kt, pos, quat, sigma)
+
+
+def lm_params(config: FusionConfig, max_iterations: int = 100) -> gtsam.LevenbergMarquardtParams:
+    """GTSAM's Levenberg-Marquardt parameters with the config's stopping tolerance."""
+    params = gtsam.LevenbergMarquardtParams()
+    params.setRelativeErrorTol(config.lm_relative_error_tol)
+    params.setMaxIterations(max_iterations)
+    return params
 
 
 def gnss_corrected_yaw(

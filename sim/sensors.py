@@ -17,9 +17,11 @@ from sunsync.datasets.records import (
     JointStates,
     Odometry,
     PowerTelemetry,
+    Quat,
     TfMessage,
     Tilt,
     TransformStamped,
+    Vec3,
 )
 from sunsync.datasets.rover import PowerBalance, body_twist
 from sunsync.datasets.scenarios import Scenario
@@ -98,9 +100,10 @@ def gnss_fixes(
     lat, lon, alt = frame.to_geodetic(enu)
     var = sigma_m**2
     cov = (var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var)
+    columns = (np.asarray(c).reshape(-1).tolist() for c in (t_ns, lat, lon, alt))
     return [
-        ("/gnss/fix", GnssFix(int(t), "gnss", float(a), float(o), float(h), cov))
-        for t, a, o, h in zip(t_ns, lat, lon, alt, strict=True)
+        ("/gnss/fix", GnssFix(int(t), "gnss", a, o, h, cov))
+        for t, a, o, h in zip(*columns, strict=True)
     ]
 
 
@@ -113,9 +116,12 @@ def tilt_records(
 ) -> Records:
     """`/tilt` records: true roll and pitch plus white noise of `sigma_rad`."""
     noise = sigma_rad * rng.standard_normal((len(t_ns), 2))
+    roll = (np.asarray(roll_rad) + noise[:, 0]).tolist()
+    pitch = (np.asarray(pitch_rad) + noise[:, 1]).tolist()
+    var = sigma_rad**2
     return [
-        ("/tilt", Tilt(int(t), "base_link", float(r + nr), float(p + npt), sigma_rad**2))
-        for t, r, p, (nr, npt) in zip(t_ns, roll_rad, pitch_rad, noise, strict=True)
+        ("/tilt", Tilt(int(t), "base_link", r, p, var))
+        for t, r, p in zip(np.asarray(t_ns).tolist(), roll, pitch, strict=True)
     ]
 
 
@@ -149,7 +155,7 @@ class SensorModel:
         out += self._odometry(m, state)
         out += self._gnss(m)
         out += self._tilt(m)
-        out += [("/clock", Clock(int(t))) for t in m.t_ns[on_period(m.t_ns, 1.0)]]
+        out += [("/clock", Clock(t)) for t in m.t_ns[on_period(m.t_ns, 1.0)].tolist()]
         return out
 
     def _odometry(self, m: TrueMotion, state: SensorState) -> Records:
@@ -180,15 +186,31 @@ class SensorModel:
         state.odom_xy_yaw = np.array([x[-1], y[-1], yaw[-1]])
 
         var_v = (sc.sensors.wheel_slip_sigma * np.maximum(np.abs(vx), 0.01)) ** 2
+        twist_cov = np.zeros((idx.size, 36))
+        twist_cov[:, [0, 7]] = var_v[:, None]
+        twist_cov[:, [14, 21, 28]] = 1e6
+        twist_cov[:, 35] = var_v / 4.0
         q_odom = quat_from_rpy(np.zeros_like(yaw), np.zeros_like(yaw), yaw)
         q_true = quat_from_rpy(m.roll_rad[idx], m.pitch_rad[idx], m.yaw_rad[idx])
         half = m.axle_rad[idx] / 2
-        out: Records = []
         pivot = geom.axle_separation_m / 2  # base_link is halfway between rear axle and pivot
-        for k in range(idx.size):  # one record per sample: bag writing is per message anyway
-            i = int(idx[k])
-            tk = int(t[k])
-            twist_cov = _diag36(var_v[k], var_v[k], 1e6, 1e6, 1e6, (var_v[k] / 4.0))
+        zeros = np.zeros(idx.size)
+        # the columns as Python floats, then one record per sample
+        t_list = t.tolist()
+        odom_xyz = _vec3s(x, y, zeros)
+        q_odom_l = _quats(q_odom)
+        true_xyz = _vec3s(m.x_m[idx], m.y_m[idx], m.z_m[idx])
+        q_true_l = _quats(q_true)
+        true_lin = _vec3s(m.speed_mps[idx], zeros, zeros)
+        true_ang = _vec3s(zeros, zeros, m.yaw_rate_radps[idx])
+        odom_lin = _vec3s(vx, vy, zeros)
+        odom_ang = _vec3s(zeros, zeros, wz)
+        twist_l = [tuple(c) for c in twist_cov.tolist()]
+        positions = _rows(*(ticks / self.ticks_per_rad).T, axle_meas, zeros)
+        velocities = _rows(*wheel_meas.T, zeros, zeros)
+        axle_q = _quats(np.column_stack([np.cos(half), zeros, zeros, np.sin(half)]))
+        out: Records = []
+        for k, tk in enumerate(t_list):  # one record per sample: bag writing is per message
             out.append(
                 (
                     "/wheel_odom",
@@ -196,12 +218,12 @@ class SensorModel:
                         tk,
                         "odom",
                         "base_link",
-                        (float(x[k]), float(y[k]), 0.0),
-                        tuple(q_odom[k]),
-                        (float(vx[k]), float(vy[k]), 0.0),
-                        (0.0, 0.0, float(wz[k])),
+                        odom_xyz[k],
+                        q_odom_l[k],
+                        odom_lin[k],
+                        odom_ang[k],
                         ZERO_COV36,
-                        twist_cov,
+                        twist_l[k],
                     ),
                 )
             )
@@ -212,49 +234,24 @@ class SensorModel:
                         tk,
                         "map",
                         "base_link",
-                        (float(m.x_m[i]), float(m.y_m[i]), float(m.z_m[i])),
-                        tuple(q_true[k]),
-                        (float(m.speed_mps[i]), 0.0, 0.0),
-                        (0.0, 0.0, float(m.yaw_rate_radps[i])),
+                        true_xyz[k],
+                        q_true_l[k],
+                        true_lin[k],
+                        true_ang[k],
                         ZERO_COV36,
                         ZERO_COV36,
                     ),
                 )
             )
-            out.append(
-                (
-                    "/joint_states",
-                    JointStates(
-                        tk,
-                        JOINTS,
-                        (
-                            *(float(v) for v in ticks[k] / self.ticks_per_rad),
-                            float(axle_meas[k]),
-                            0.0,
-                        ),
-                        (*(float(v) for v in wheel_meas[k]), 0.0, 0.0),
-                        (),
-                    ),
-                )
-            )
+            out.append(("/joint_states", JointStates(tk, JOINTS, positions[k], velocities[k], ())))
             out.append(
                 (
                     "/tf",
                     TfMessage(
                         (
+                            TransformStamped(tk, "odom", "base_link", odom_xyz[k], q_odom_l[k]),
                             TransformStamped(
-                                tk,
-                                "odom",
-                                "base_link",
-                                (float(x[k]), float(y[k]), 0.0),
-                                tuple(q_odom[k]),
-                            ),
-                            TransformStamped(
-                                tk,
-                                "base_link",
-                                "front_axle",
-                                (pivot, 0.0, 0.0),
-                                (float(np.cos(half[k])), 0.0, 0.0, float(np.sin(half[k]))),
+                                tk, "base_link", "front_axle", (pivot, 0.0, 0.0), axle_q[k]
                             ),
                         )
                     ),
@@ -285,29 +282,27 @@ class SensorModel:
         cap_wh = sc.rover.battery.capacity_wh
         eta = sc.true.power_conversion_efficiency
         out: Records = []
-        for k, t in enumerate(t_ns):
+        columns = (np.asarray(c).tolist() for c in (t_ns, energy_wh, bal.battery_w, bal.solar_w))
+        loads = (np.asarray(bal.load_w).tolist(), np.asarray(bal.locomotion_w).tolist())
+        for t, e, b, solar, load, loco in zip(*columns, *loads, strict=True):
             for bus in ("bus_a", "bus_b"):
-                state = battery_state(
-                    int(t), bus, float(energy_wh[k]) / 2, cap_wh / 2, float(bal.battery_w[k]) / 2
-                )
-                out.append((f"/power/{bus}", state))
-            half = float(bal.solar_w[k]) / 2
-            out.append(
-                (
-                    "/power/telemetry",
-                    PowerTelemetry(
-                        int(t),
-                        (half, half),
-                        (half * eta, half * eta),
-                        float(bal.load_w[k]),
-                        float(bal.locomotion_w[k]),
-                    ),
-                )
-            )
+                out.append((f"/power/{bus}", battery_state(t, bus, e / 2, cap_wh / 2, b / 2)))
+            half = solar / 2
+            telemetry = PowerTelemetry(t, (half, half), (half * eta, half * eta), load, loco)
+            out.append(("/power/telemetry", telemetry))
         return out
 
 
-def _diag36(*d: float) -> tuple[float, ...]:
-    c = np.zeros((6, 6))
-    c[np.diag_indices(6)] = d
-    return tuple(float(v) for v in c.ravel())
+def _rows(*columns: FloatArray) -> list[tuple[float, ...]]:
+    """Row tuples of Python floats from equal-length columns."""
+    return list(zip(*(np.asarray(c, dtype=np.float64).tolist() for c in columns), strict=True))
+
+
+def _vec3s(x: FloatArray, y: FloatArray, z: FloatArray) -> list[Vec3]:
+    return list(zip(x.tolist(), y.tolist(), z.tolist(), strict=True))
+
+
+def _quats(q_wxyz: FloatArray) -> list[Quat]:
+    """(N, 4) quaternions as (w, x, y, z) tuples of Python floats."""
+    w, x, y, z = q_wxyz.T.tolist()
+    return list(zip(w, x, y, z, strict=True))

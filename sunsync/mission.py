@@ -15,23 +15,25 @@ robot processes, each leg driven by the navigation cycle in the pybullet world.
 from __future__ import annotations
 
 import enum
+import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sunsync.datasets.bags import BagWriter, Storage
 from sunsync.datasets.bags.profiles import PROFILES
 from sunsync.datasets.errors import SunsyncError
 from sunsync.datasets.injection import Timeline
-from sunsync.datasets.records import GnssFix, Odometry
 from sunsync.datasets.scenarios import Scenario, load_scenario
 from sunsync.datasets.sunlight import Ephemeris
 from sunsync.datasets.sunlight.table import SunTable
-from sunsync.localization.fusion import fuse_batch
+from sunsync.localization.fusion import GnssTrack, OdometryTrack, fuse_tracks
 from sunsync.localization.metrics import ate_rmse_m
 from sunsync.mission_data import MissionData
 from sunsync.onboard import Onboard, bounded_replanner, drive
@@ -167,11 +169,9 @@ def run_mission(
         timeline,
     )
     onboard = Onboard(scenario, plan, replanner, ctx.frame, timeline, operator_channel)
-    gnss: list[GnssFix] = []
-    odom: list[Odometry] = []
-    truth_odom: list[Odometry] = []
+    streams = _FusionStreams()
     expected_s = (plan.end_ns - plan.start_ns) / 1e9
-    with BagWriter(bag_path, Storage.MCAP, PROFILES[profile]) as bag:
+    with _records_gc(), BagWriter(bag_path, Storage.MCAP, PROFILES[profile]) as bag:
         bag.write("/plan", plan.path_record())
         bag.write("/plan/waypoints", plan.waypoints_record())
         bag.write("/autonomy/mode", onboard.autonomy.changes[0].record())
@@ -179,28 +179,25 @@ def run_mission(
         for chunk, out in drive(world, onboard, until_ns, CHUNK_S):
             lap("world")
             bag.driving = chunk.driving
-            for topic, record in (*chunk.records, *out.records):
+            records = (*chunk.records, *out.records)
+            for topic, record in records:
                 bag.write(topic, record)
-                if topic == "/gnss/fix":
-                    gnss.append(record)  # type: ignore[arg-type]
-                elif topic == "/wheel_odom":
-                    odom.append(record)  # type: ignore[arg-type]
-                elif topic == "/ground_truth/odometry":
-                    truth_odom.append(record)  # type: ignore[arg-type]
+            streams.add(records)
             if on_progress is not None:
                 done_s = (chunk.t_end_ns - plan.start_ns) / 1e9
                 on_progress(min(done_s, expected_s), expected_s)
             lap("bag_write")
-        fused = fuse_batch(gnss, odom, ctx.frame)
+        # the recorded sensor streams, as written (ground truth only scores the result)
+        fused = fuse_tracks(
+            GnssTrack.concat(streams.gnss), OdometryTrack.concat(streams.odom), ctx.frame
+        )
         lap("fusion")
         bag.driving = True  # keyframes are already sparse while parked (one per heartbeat)
         for record in fused.records():
             bag.write("/localization/odometry", record)
     lap("bag_write")
 
-    gt_t = np.array([o.t_ns for o in truth_odom], dtype=np.int64)
-    gt_xyz = np.array([o.position_m for o in truth_odom], dtype=np.float64)
-    ate = ate_rmse_m(fused.t_ns, fused.position_m, gt_t, gt_xyz)
+    ate = ate_rmse_m(fused.t_ns, fused.position_m, *streams.truth_track())
 
     from sunsync.report import write_report  # deferred: matplotlib is slow to import
 
@@ -213,6 +210,71 @@ def run_mission(
     stages["world"] -= onboard.process_s  # the loop's time, less the robot's own
     stages["onboard"] = onboard.process_s
     return finish(summary)
+
+
+# Young-generation threshold while the loop runs: above one chunk's allocations (60 s of
+# records, some 2 000 records of ~10 objects each), so that most records are written and
+# freed before a young collection ever looks at them (CPython's default is 700).
+_LOOP_GC_THRESHOLD: Final = 100_000
+
+
+@contextmanager
+def _records_gc() -> Iterator[None]:
+    """The cyclic garbage collector tuned for the mission loop, and restored after it.
+
+    The loop makes a few million short-lived, acyclic records (frozen dataclasses of
+    tuples and floats), freed by reference counting as soon as they are written. At
+    CPython's defaults each chunk's records outlived two young collections and so counted
+    towards a full one, and the full ones came every ~15 chunks and each walked the whole
+    heap (modules, numba, the typestore, the plan's tables: about a million objects): 47
+    of them, 8.5 s of a devon-2001 mission's wall, and 3 s more in young collections (on
+    the shared 2-core machine, so roughly). Here the
+    heap alive before the loop is set aside (`gc.freeze`: still reference counted; only
+    cycles in it wait for `gc.unfreeze`) and young collections come less often:
+    measured, 0.7 s of collection in all."""
+    thresholds = gc.get_threshold()
+    mine = gc.get_freeze_count() == 0  # a caller's own freeze is left as it was
+    if mine:
+        gc.freeze()
+    gc.set_threshold(_LOOP_GC_THRESHOLD, *thresholds[1:])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*thresholds)
+        if mine:
+            gc.unfreeze()
+
+
+class _FusionStreams:
+    """What batch fusion and its score need of the records, kept as arrays chunk by chunk:
+    a day of records held as objects (some 400 000 odometry and fix records, millions of
+    tuples) made every full garbage collection walk them all again (see `_records_gc`)."""
+
+    def __init__(self) -> None:
+        self.gnss: list[GnssTrack] = []
+        self.odom: list[OdometryTrack] = []
+        self.truth: list[tuple[NDArray[np.int64], NDArray[np.float64]]] = []
+
+    def add(self, records: Sequence[tuple[str, object]]) -> None:
+        gnss = [r for t, r in records if t == "/gnss/fix"]
+        odom = [r for t, r in records if t == "/wheel_odom"]
+        truth = [r for t, r in records if t == "/ground_truth/odometry"]
+        if gnss:
+            self.gnss.append(GnssTrack.of(gnss))  # type: ignore[arg-type]
+        if odom:
+            self.odom.append(OdometryTrack.of(odom))  # type: ignore[arg-type]
+        if truth:
+            t = np.array([o.t_ns for o in truth], dtype=np.int64)  # type: ignore[attr-defined]
+            xyz = np.array([o.position_m for o in truth], dtype=np.float64)  # type: ignore[attr-defined]
+            self.truth.append((t, xyz.reshape(-1, 3)))
+
+    def truth_track(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Stamps and true base_link positions in map, (N,) and (N, 3)."""
+        if not self.truth:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+        return np.concatenate([t for t, _ in self.truth]), np.concatenate(
+            [x for _, x in self.truth]
+        )
 
 
 def _summary(

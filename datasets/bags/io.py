@@ -30,6 +30,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.interfaces import QosTime as _QosTime
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+from sunsync.datasets.bags.cdr import CdrEncoder
 from sunsync.datasets.bags.contract import TOPICS, make_typestore, topic_spec
 from sunsync.datasets.bags.convert import bag_stamp_ns, from_ros, to_ros
 from sunsync.datasets.bags.profiles import PROFILES, Decimator, RecordingProfile
@@ -104,6 +105,7 @@ class BagWriter:
         self.driving = True
         self._decimator = Decimator(profile)
         self._typestore = make_typestore()
+        self._cdr = CdrEncoder()
         self._tmpdir = self.path.parent / f".{self.path.name}.writing-{uuid.uuid4().hex[:12]}"
         self._writer: Writer | None = None
         self._connections: dict[str, Connection] = {}
@@ -159,19 +161,30 @@ class BagWriter:
             raise BagFormatError(msg)
         if not self._decimator.keep(topic, stamp, driving=self.driving):
             return False
+        data = self._serialize(topic, spec.ros_type, record)
+        self._writer.write(self._connection(topic, spec.ros_type), stamp, data)
+        return True
+
+    def _serialize(self, topic: str, ros_type: str, record: object) -> bytes | memoryview:
+        """CDR bytes: packed directly for the common record types (`cdr`), else through
+        the rosbags message (`convert.to_ros`), which also says what a bad value was."""
+        try:
+            data = self._cdr.encode(record)
+        except Exception:  # a value that does not fit: the general path says which
+            data = None
+        if data is not None:
+            return data
         try:
             message = to_ros(record, self._typestore)
-            data = self._typestore.serialize_cdr(message, spec.ros_type)
+            return self._typestore.serialize_cdr(message, ros_type)
         except BagFormatError as exc:
             raise BagFormatError(f"{exc} (writing {topic} to {self.path})") from exc
         except Exception as exc:  # a value the message cannot hold (range, type)
             msg = (
-                f"cannot write this {type(record).__name__} on {topic} as {spec.ros_type}: "
+                f"cannot write this {type(record).__name__} on {topic} as {ros_type}: "
                 f"{exc}; check its field values fit the message's types"
             )
             raise BagFormatError(msg) from exc
-        self._writer.write(self._connection(topic, spec.ros_type), stamp, data)
-        return True
 
     def _connection(self, topic: str, ros_type: str) -> Connection:
         conn = self._connections.get(topic)

@@ -68,17 +68,38 @@ def keep(rate_hz: float | None, t_ns: int, last_kept_ns: int | None) -> bool:
     return last_kept_ns is None or t_ns - last_kept_ns >= period_ns(rate_hz)
 
 
+_DROP_ALL_NS: Final = -1  # a topic's minimum spacing when it keeps none (None: keeps all)
+
+
+def _spacing_ns(rate_hz: float | None) -> int | None:
+    if rate_hz is None:
+        return None
+    return _DROP_ALL_NS if rate_hz <= 0.0 else period_ns(rate_hz)
+
+
 class Decimator:
-    """Applies a profile message by message; remembers the last kept stamp per topic."""
+    """Applies a profile message by message (as `keep` does); remembers the last kept
+    stamp per topic. Each topic's spacings (driving, parked) are worked out once: a
+    mission asks about a million times."""
 
     def __init__(self, profile: RecordingProfile) -> None:
         self.profile = profile
         self._last_kept_ns: dict[str, int] = {}
+        self._spacings_ns: dict[str, tuple[int | None, int | None]] = {}
 
     def keep(self, topic: str, t_ns: int, *, driving: bool) -> bool:
-        rate = self.profile.rate_for(topic).rate_hz(driving=driving)
-        if not keep(rate, t_ns, self._last_kept_ns.get(topic)):
+        spacings = self._spacings_ns.get(topic)
+        if spacings is None:
+            rate = self.profile.rate_for(topic)
+            spacings = (_spacing_ns(rate.driving_hz), _spacing_ns(rate.parked_hz))
+            self._spacings_ns[topic] = spacings
+        spacing = spacings[0] if driving else spacings[1]
+        if spacing == _DROP_ALL_NS:
             return False
+        if spacing is not None:
+            last = self._last_kept_ns.get(topic)
+            if last is not None and t_ns - last < spacing:
+                return False
         self._last_kept_ns[topic] = t_ns
         return True
 

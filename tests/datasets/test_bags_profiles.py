@@ -64,6 +64,30 @@ def test_decimator_matches_the_rule_written_out() -> None:
         assert _kept(profile, "/scan", stamps, driving=True) == _kept_slow(rate, stamps), rate
 
 
+def test_decimator_equals_the_pure_rule_across_topics_and_driving_changes() -> None:
+    """The decimator works out each topic's spacings once; message by message it must
+    still decide as `keep` does with the profile's rate of the moment, including when
+    the rover stops and starts (keep-all topics still move the last kept stamp)."""
+    rng = np.random.default_rng(11)
+    profile = PROFILES["mission"]
+    topics = ["/imu/data", "/joint_states", "/scan", "/stereo/left/image_raw/compressed"]
+    decimator = Decimator(profile)
+    last: dict[str, int] = {}
+    stamps = np.sort(T0 + rng.integers(0, 600 * NS, size=4000))
+    driving = rng.random(stamps.size) < 0.5
+    driving = np.repeat(driving[::100], 100)[: stamps.size]  # spells of 100 messages
+    decided = 0
+    picked = rng.choice(topics, stamps.size).tolist()
+    for t, drive, topic in zip(stamps.tolist(), driving.tolist(), picked, strict=True):
+        rate = profile.rate_for(topic).rate_hz(driving=drive)
+        expected = keep(rate, t, last.get(topic))
+        if expected:
+            last[topic] = t
+        assert decimator.keep(topic, t, driving=drive) == expected
+        decided += expected
+    assert 0 < decided < stamps.size  # the rule both kept and dropped
+
+
 def test_none_keeps_all_and_zero_keeps_none() -> None:
     assert keep(None, 5, 4)
     assert not keep(0.0, 5, None)

@@ -1,11 +1,20 @@
 """Batch GTSAM fusion of GNSS and wheel odometry on a synthetic drive, and ATE."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from sunsync.datasets.bodies import Body
 from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import GnssFix, Odometry
-from sunsync.localization.fusion import FusionConfig, fuse_batch, select_keyframes
+from sunsync.localization.fusion import (
+    FusionConfig,
+    GnssTrack,
+    OdometryTrack,
+    fuse_batch,
+    fuse_tracks,
+    select_keyframes,
+)
 from sunsync.localization.metrics import associate, ate_rmse_m
 
 FRAME = EnuFrame(Body.EARTH, 75.36, -89.68, 200.0)
@@ -110,3 +119,30 @@ def test_association_follows_evo_max_diff() -> None:
     ref = np.array([5_000_000, 1_009_000_000, 2_000_000_000], dtype=np.int64)
     i, j = associate(est, ref)
     assert list(i) == [0, 1] and list(j) == [0, 1]  # the third is 20 ms away: dropped
+
+
+def test_tracks_gathered_chunk_by_chunk_fuse_as_the_records() -> None:
+    """A mission keeps the streams as arrays per chunk (`fuse_tracks`) instead of a day
+    of records (`fuse_batch`); the result must be the same, bit for bit."""
+    _, _, odom, gnss = _drive(seed=4, park_s=300.0)
+    whole = fuse_batch(gnss, odom, FRAME)
+    odom_chunks = [OdometryTrack.of(odom[k : k + 600]) for k in range(0, len(odom), 600)]
+    gnss_chunks = [GnssTrack.of(gnss[k : k + 60]) for k in range(0, len(gnss), 60)]
+    chunked = fuse_tracks(GnssTrack.concat(gnss_chunks), OdometryTrack.concat(odom_chunks), FRAME)
+    np.testing.assert_array_equal(chunked.t_ns, whole.t_ns)
+    np.testing.assert_array_equal(chunked.position_m, whole.position_m)
+    np.testing.assert_array_equal(chunked.position_sigma_m, whole.position_sigma_m)
+
+
+def test_the_stopping_tolerance_costs_no_measurable_accuracy() -> None:
+    """LM stops at a relative cost decrease of 1e-4 (FusionConfig): against running it to
+    1e-9 the poses move by well under a millimetre on this drive (a GNSS fix is 3 cm)."""
+    t_ns, truth, odom, gnss = _drive(seed=5, park_s=300.0)
+    cfg = FusionConfig(keyframe_rate_hz=1.0)
+    tight = fuse_batch(gnss, odom, FRAME, dataclasses.replace(cfg, lm_relative_error_tol=1e-9))
+    default = fuse_batch(gnss, odom, FRAME, cfg)
+    moved_m = np.linalg.norm(default.position_m - tight.position_m, axis=1)
+    assert moved_m.max() < 1e-3  # 1 mm: a thirtieth of the GNSS noise
+    ate_tight = ate_rmse_m(tight.t_ns, tight.position_m, t_ns, truth)
+    ate = ate_rmse_m(default.t_ns, default.position_m, t_ns, truth)
+    assert abs(ate - ate_tight) < 1e-4  # 0.1 mm
