@@ -14,9 +14,11 @@ units (cost per metre x metres), and the Navigator takes the least (step 7).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
@@ -131,18 +133,94 @@ def arc_costs(
 ) -> tuple[FloatArray, FloatArray]:
     """Cost of each arc swept over the footprint (n_arcs,), and each arc's end pose
     (n_arcs, 3). Off-map cells are unseen (c_min)."""
+    cost, ends = arc_costs_from(
+        local, np.array([[x_m, y_m, yaw_rad]]), arcs, footprint, sample_step_m
+    )
+    return cost[0], ends[0]
+
+
+def arc_costs_from(
+    local: LocalMap,
+    starts: FloatArray,
+    arcs: ArcSet,
+    footprint: Footprint,
+    sample_step_m: float | None = None,
+    effective: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """`arc_costs` from each of several start poses (N, 3) = (x, y, yaw): costs
+    (N, n_arcs) and end poses (N, n_arcs, 3). Every arc is sampled `samples` times,
+    the longest at most `sample_step_m` apart (default half a cell); `effective` is
+    `local.effective_cost()` when the caller already has it."""
     step = sample_step_m or local.cell_m / 2.0
     samples = max(int(np.ceil(arcs.length_m.max() / step)), 1)
-    poses = arc_poses(x_m, y_m, yaw_rad, arcs, samples)  # (A, S, 3)
-    pts = footprint.points(local.cell_m / 2.0)  # (P, 2)
-    c, s = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
-    wx = poses[..., 0:1] + c * pts[:, 0] - s * pts[:, 1]  # (A, S, P)
-    wy = poses[..., 1:2] + s * pts[:, 0] + c * pts[:, 1]
-    r, col, inside = local.cells(np.stack([wx, wy], axis=-1))
-    eff = local.effective_cost()
-    worst = np.where(inside, eff[r, col], local.c_min).max(axis=2)  # (A, S)
-    ds = arcs.length_m / samples
-    return worst.sum(axis=1) * ds, poses[:, -1, :]
+    pts = np.unique(footprint.points(local.cell_m / 2.0), axis=0)  # (P, 2)
+    eff = local.effective_cost() if effective is None else effective
+    return _sweep(
+        np.ascontiguousarray(eff, dtype=np.float64),
+        float(local.origin_xy_m[0]),
+        float(local.origin_xy_m[1]),
+        float(local.cell_m),
+        float(local.c_min),
+        np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 3)),
+        np.ascontiguousarray(arcs.curvature_1pm, dtype=np.float64),
+        np.ascontiguousarray(arcs.length_m, dtype=np.float64),
+        samples,
+        np.ascontiguousarray(pts, dtype=np.float64),
+    )
+
+
+@njit(cache=True)
+def _arc_pose(x0: float, y0: float, yaw0: float, k: float, s: float) -> tuple[float, float, float]:
+    """The pose `s` along the arc of curvature `k` from (x0, y0, yaw0), as `arc_poses`."""
+    if abs(k) < 1e-9:
+        return x0 + s * math.cos(yaw0), y0 + s * math.sin(yaw0), yaw0
+    turn = k * s
+    dx = (math.sin(yaw0 + turn) - math.sin(yaw0)) / k
+    dy = (math.cos(yaw0) - math.cos(yaw0 + turn)) / k
+    return x0 + dx, y0 + dy, yaw0 + turn
+
+
+@njit(cache=True)
+def _sweep(
+    eff: FloatArray,
+    ox: float,
+    oy: float,
+    cell: float,
+    c_min: float,
+    starts: FloatArray,
+    curvature: FloatArray,
+    length: FloatArray,
+    samples: int,
+    pts: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Per start and arc: sum over samples of step x the worst effective cost under the
+    footprint (off-map: c_min); an infinite sample ends the arc's sweep early."""
+    rows, cols = eff.shape
+    n, a = starts.shape[0], curvature.size
+    cost = np.empty((n, a))
+    ends = np.empty((n, a, 3))
+    for i in range(n):
+        x0, y0, yaw0 = starts[i, 0], starts[i, 1], starts[i, 2]
+        for j in range(a):
+            k, ds = curvature[j], length[j] / samples
+            total = 0.0
+            for m in range(1, samples + 1):
+                x, y, yaw = _arc_pose(x0, y0, yaw0, k, length[j] * (m / samples))
+                c, s = math.cos(yaw), math.sin(yaw)
+                worst = -np.inf
+                for p in range(pts.shape[0]):
+                    wx = x + c * pts[p, 0] - s * pts[p, 1]
+                    wy = y + s * pts[p, 0] + c * pts[p, 1]
+                    col = math.floor((wx - ox) / cell)
+                    row = math.floor((wy - oy) / cell)
+                    v = eff[row, col] if 0 <= row < rows and 0 <= col < cols else c_min
+                    worst = max(worst, v)
+                total += worst * ds
+                if math.isinf(total):
+                    break
+            cost[i, j] = total
+            ends[i, j, 0], ends[i, j, 1], ends[i, j, 2] = _arc_pose(x0, y0, yaw0, k, length[j])
+    return cost, ends
 
 
 def total_costs(arc_cost: FloatArray, cost_to_goal: FloatArray) -> FloatArray:

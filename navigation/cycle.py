@@ -6,11 +6,15 @@
 4. the pose advanced along the current command by the cycle's own latency;
 5. the cost of each steering arc swept over the map (`arcs`);
 6. D*'s cost-to-goal from each arc's end;
-7. the arc of least total, among the arcs that leave a way on: an arc whose
-   continuation on the same curvature for `lookahead_m` is also free (assumed rule:
-   D*'s cost-to-goal is a point's and ignores heading, so without it the rover took
-   short arcs that ended facing a wall it could not turn away from on its 2.5 m
-   minimum radius). Only when no arc leaves a way on does any free arc count.
+7. the arc of least total, looking one arc further: from each arc's end the
+   continuations (straight and `CONTINUATION_RADII_M` each way, `lookahead_m` long)
+   are swept too, and an arc is scored by its own cost plus its best continuation's
+   cost and D* cost-to-goal. An arc with no free continuation does not "leave a way
+   on" and counts only when no arc does (then by its own end's cost-to-goal).
+   Assumed rule: D*'s cost-to-goal is a point's and ignores heading, so with the
+   cost-to-goal of the arc's end alone the rover took short arcs that ended facing a
+   wall it could not turn away from on its 2.5 m minimum radius, and circled. One
+   more arc prices the turn that the end heading still needs.
    A change of curvature from the command being executed costs `switch_cost` per
    1/m (assumed hysteresis: with an obstacle straight ahead the two ways round cost
    about the same, and without it the choice flipped each cycle, so that the rover
@@ -31,12 +35,21 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from sunsync.datasets.records import CmdArc
-from sunsync.navigation.arcs import ArcSet, Footprint, LocalMap, arc_costs, arc_poses, total_costs
+from sunsync.navigation.arcs import (
+    ArcSet,
+    Footprint,
+    LocalMap,
+    arc_costs,
+    arc_costs_from,
+    arc_poses,
+    total_costs,
+)
 from sunsync.navigation.dstar import DStarLite
 
 FloatArray = NDArray[np.float64]
 CYCLE_HZ = 1.5  # section 2.9.1
 LOOKAHEAD_M = 2.5  # an arc's continuation that must be free: one minimum radius (assumed)
+CONTINUATION_RADII_M = (2.5, 5.0, 10.0, 20.0)  # and straight (assumed: a coarse fan)
 SWITCH_COST = 2.0  # cost x m per 1/m of curvature change: 1.6 m of free terrain for +-2.5 m
 
 
@@ -52,9 +65,10 @@ class Pose2D:
 class CycleResult:
     command: CmdArc  # speed 0 when every arc is blocked
     arc_index: int  # -1 when blocked
-    totals: FloatArray  # (n_arcs,) arc + cost-to-goal
+    totals: FloatArray  # (n_arcs,) arc + cost-to-goal (+ switch cost)
     arc_cost: FloatArray
     cost_to_goal: FloatArray
+    via_way_on: FloatArray  # arc + best continuation + its cost-to-goal (+ switch); inf: none
     predicted_pose: Pose2D  # step 4
     duration_s: float  # how long the command holds: one cycle
     compute_s: float
@@ -102,34 +116,91 @@ def navigation_cycle(
     predicted = Pose2D(pose.t_ns + round(lat * 1e9), x, y, yaw)
     r, c, _ = local.cells(np.array([x, y]))
     dstar.move_start((int(r), int(c)))
-    cost, ends = arc_costs(local, x, y, yaw, arcs, footprint)
-    er, ec, inside = local.cells(ends[:, :2])
-    to_goal = np.full(len(arcs), np.inf)
-    ok = inside & np.isfinite(cost)
-    if np.any(ok):
-        to_goal[ok] = dstar.costs_to_goal(er[ok], ec[ok])
-    totals = total_costs(cost, to_goal)
+    eff = local.effective_cost()
+    cost, ends = arc_costs_from(local, np.array([[x, y, yaw]]), arcs, footprint, effective=eff)
+    cost, ends = cost[0], ends[0]
+    to_goal = _costs_to_goal(local, dstar, ends, cost)
+    switch = np.zeros(len(arcs))
     if current is not None and current.speed_mps > 0:
-        totals = totals + switch_cost * np.abs(
-            arcs.curvature_1pm - current.yaw_rate_radps / current.speed_mps
-        )
-    choice = totals
+        k_now = current.yaw_rate_radps / current.speed_mps
+        switch = switch_cost * np.abs(arcs.curvature_1pm - k_now)
+    totals = total_costs(cost, to_goal) + switch
+    via = np.full(len(arcs), np.inf)
     if lookahead_m > 0:
-        longer = ArcSet(arcs.curvature_1pm, arcs.length_m + lookahead_m)
-        way_on = np.isfinite(arc_costs(local, x, y, yaw, longer, footprint)[0])
-        if np.any(way_on & np.isfinite(totals)):
-            choice = np.where(way_on, totals, np.inf)
+        via = cost + _best_continuation(local, eff, dstar, ends, cost, footprint, lookahead_m)
+        via += switch
+    choice = via if np.any(np.isfinite(via)) else totals
     best = int(np.argmin(choice))
     duration_s = 1.0 / CYCLE_HZ
-    if not np.isfinite(totals[best]):
+    if not np.isfinite(choice[best]):
         cmd = CmdArc(predicted.t_ns, "base_link", 0.0, 0.0)
         best = -1
     else:
         k = float(arcs.curvature_1pm[best])
         cmd = CmdArc(predicted.t_ns, "base_link", speed_mps, speed_mps * k)
     return CycleResult(
-        cmd, best, totals, cost, to_goal, predicted, duration_s, time.perf_counter() - t0
+        cmd, best, totals, cost, to_goal, via, predicted, duration_s, time.perf_counter() - t0
     )
+
+
+def continuations(lookahead_m: float) -> ArcSet:
+    """The fan swept from each arc's end: straight and each continuation radius."""
+    return ArcSet.default(CONTINUATION_RADII_M, (lookahead_m,))
+
+
+def _costs_to_goal(
+    local: LocalMap, dstar: DStarLite, ends: FloatArray, cost: FloatArray
+) -> FloatArray:
+    """D*'s cost-to-goal from each end pose (..., 3) whose arc is free and on the map."""
+    r, c, inside = local.cells(ends[..., :2])
+    out = np.full(cost.shape, np.inf)
+    ok = inside & np.isfinite(cost)
+    if np.any(ok):
+        out[ok] = dstar.costs_to_goal(r[ok], c[ok])
+    return out
+
+
+def _best_continuation(
+    local: LocalMap,
+    eff: FloatArray,
+    dstar: DStarLite,
+    ends: FloatArray,
+    cost: FloatArray,
+    footprint: Footprint,
+    lookahead_m: float,
+) -> FloatArray:
+    """Per arc: the least continuation cost plus cost-to-goal from the continuation's
+    end; inf for an arc that is blocked or leaves no way on."""
+    fan = continuations(lookahead_m)
+    free = np.isfinite(_costs_to_goal(local, dstar, ends, cost))  # free, ending on the map
+    out = np.full(cost.shape, np.inf)
+    if not np.any(free):
+        return out
+    c2, ends2 = arc_costs_from(local, ends[free], fan, footprint, effective=eff)
+    ahead = c2 + _costs_to_goal(local, dstar, ends2, c2)
+    out[free] = ahead.min(axis=1)
+    return out
+
+
+def leaves_way_on(
+    local: LocalMap,
+    pose: Pose2D,
+    arcs: ArcSet,
+    footprint: Footprint,
+    lookahead_m: float = LOOKAHEAD_M,
+) -> NDArray[np.bool_]:
+    """Per arc from `pose`: free, and some continuation from its end free too."""
+    eff = local.effective_cost()
+    start = np.array([[pose.x_m, pose.y_m, pose.yaw_rad]])
+    cost, ends = arc_costs_from(local, start, arcs, footprint, effective=eff)
+    out = np.zeros(len(arcs), dtype=np.bool_)
+    free = np.isfinite(cost[0])
+    if np.any(free):
+        c2, _ = arc_costs_from(
+            local, ends[0][free], continuations(lookahead_m), footprint, effective=eff
+        )
+        out[free] = np.isfinite(c2).any(axis=1)
+    return out
 
 
 def reverse_for_way_on(
@@ -142,18 +213,17 @@ def reverse_for_way_on(
     lookahead_m: float = LOOKAHEAD_M,
 ) -> float | None:
     """The shortest straight reverse, in steps of `step_m` up to `max_m`, after which
-    some arc leaves a way on (its continuation for `lookahead_m` free, as in
-    `navigation_cycle`), or None. The reverse itself must be free under the footprint.
+    some arc leaves a way on (`leaves_way_on`, as in `navigation_cycle`), or None.
+    The reverse itself must be free under the footprint.
     A rover boxed in by walls it met head-on backs out just far enough to turn."""
     n = math.floor(max_m / step_m + 1e-9)
     back_yaw = pose.yaw_rad + math.pi
-    longer = ArcSet(arcs.curvature_1pm, arcs.length_m + lookahead_m)
     for i in range(1, n + 1):  # a handful of candidate stops, each a vectorised sweep
         reverse = ArcSet(np.zeros(1), np.array([i * step_m]))
         cost, end = arc_costs(local, pose.x_m, pose.y_m, back_yaw, reverse, footprint)
         if not np.isfinite(cost[0]):
             return None
-        x, y = float(end[0, 0]), float(end[0, 1])
-        if np.any(np.isfinite(arc_costs(local, x, y, pose.yaw_rad, longer, footprint)[0])):
+        stop = Pose2D(pose.t_ns, float(end[0, 0]), float(end[0, 1]), pose.yaw_rad)
+        if np.any(leaves_way_on(local, stop, arcs, footprint, lookahead_m)):
             return i * step_m
     return None

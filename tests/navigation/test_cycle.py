@@ -5,6 +5,7 @@ commanded arcs exactly: it reaches the goal around a wall without touching it.""
 import math
 
 import numpy as np
+import pytest
 from sunsync.datasets.records import CmdArc
 from sunsync.navigation.arcs import ArcSet, Footprint, LocalMap, arc_costs, arc_poses
 from sunsync.navigation.cycle import (
@@ -12,6 +13,8 @@ from sunsync.navigation.cycle import (
     LOOKAHEAD_M,
     SWITCH_COST,
     Pose2D,
+    continuations,
+    leaves_way_on,
     navigation_cycle,
     reverse_for_way_on,
 )
@@ -80,31 +83,80 @@ def _dstar_for(local: LocalMap, goal_xy: tuple[float, float], start: Pose2D) -> 
     return DStarLite(local.effective_cost(), goal_cell, start_cell, cell_size_m=CELL_M, c_min=1.0)
 
 
-def test_an_arc_that_ends_facing_a_wall_loses_to_one_that_leaves_a_way_on() -> None:
-    # a wall 4.5 m ahead across the whole width but for a gap far to the left: the
-    # short straight arc ends 3 m from the wall, where no 2.5 m turn clears it
+def _slow_way_on(local: LocalMap, pose: Pose2D, arcs: ArcSet, foot: Footprint) -> list[bool]:
+    """Per arc, one sweep at a time: the arc free and some continuation from its end free."""
+    fan = continuations(LOOKAHEAD_M)
+    out = []
+    for k, length in zip(arcs.curvature_1pm, arcs.length_m, strict=True):
+        one = ArcSet(np.array([k]), np.array([length]))
+        cost, end = arc_costs(local, pose.x_m, pose.y_m, pose.yaw_rad, one, foot)
+        ok = bool(np.isfinite(cost[0]))
+        if ok:
+            ok = any(
+                np.isfinite(
+                    arc_costs(local, *end[0], ArcSet(np.array([k2]), np.array([l2])), foot)[0][0]
+                )
+                for k2, l2 in zip(fan.curvature_1pm, fan.length_m, strict=True)
+            )
+        out.append(ok)
+    return out
+
+
+def _wall_ahead() -> LocalMap:
+    """A wall 4.5 m ahead of (5.5, 20) across the whole width but for a gap far to the left."""
     n = 100
     cost = np.ones((n, n))
     yy, xx = np.mgrid[0:n, 0:n] * CELL_M
     cost[(np.abs(xx - 10.0) < 0.4) & (yy < 32.0)] = np.inf
-    local = LocalMap(cost, np.ones((n, n)), (0.0, 0.0), CELL_M)
+    return LocalMap(cost, np.ones((n, n)), (0.0, 0.0), CELL_M)
+
+
+def test_an_arc_that_ends_facing_a_wall_loses_to_one_that_leaves_a_way_on() -> None:
+    # the short straight arc ends 3 m from the wall, where no 2.5 m turn clears it
+    local = _wall_ahead()
     start = Pose2D(0, 5.5, 20.0, 0.0)
     arcs = ArcSet.default(lengths_m=(1.5, 3.0))
     foot = Footprint(2.8, 0.0)
-    longer = ArcSet(arcs.curvature_1pm, arcs.length_m + LOOKAHEAD_M)
-    cost_on, _ = arc_costs(local, start.x_m, start.y_m, start.yaw_rad, longer, foot)
+    way_on = leaves_way_on(local, start, arcs, foot)
+    assert way_on.tolist() == _slow_way_on(local, start, arcs, foot)
+    assert not way_on.all()  # the case is a real choice
     dstar = _dstar_for(local, (30.0, 20.0), start)
     res = navigation_cycle(start, local, dstar, arcs, foot, 0.3, latency_s=0.0)
     assert res.arc_index >= 0
-    assert np.isfinite(cost_on[res.arc_index])  # the chosen arc leaves a way on
+    assert way_on[res.arc_index]  # the chosen arc leaves a way on
     # boxed in closer (no arc leaves a way on), any free arc still counts
     near = Pose2D(0, 10.0 - 0.4 - 1.4 - 0.8, 20.0, 0.0)  # the nose 0.8 m off the wall
     short = ArcSet.default(lengths_m=(0.5, 1.5))
-    longer = ArcSet(short.curvature_1pm, short.length_m + LOOKAHEAD_M)
-    cost_near, _ = arc_costs(local, near.x_m, near.y_m, near.yaw_rad, longer, foot)
-    assert not np.isfinite(cost_near).any()
+    assert not leaves_way_on(local, near, short, foot).any()
     res = navigation_cycle(near, local, _dstar_for(local, (30.0, 20.0), near), short, foot, 0.3)
     assert res.arc_index >= 0 and np.isfinite(res.arc_cost[res.arc_index])
+
+
+def test_score_through_the_best_continuation_matches_a_slow_reference() -> None:
+    # arc + min over continuations (continuation cost + D* cost-to-goal from its end),
+    # each sweep and each query one at a time
+    local = _wall_ahead()
+    start = Pose2D(0, 5.5, 20.0, 0.3)
+    arcs = ArcSet.default(lengths_m=(1.5, 3.0))
+    foot = Footprint(2.8, 0.0)
+    dstar = _dstar_for(local, (30.0, 20.0), start)
+    res = navigation_cycle(start, local, dstar, arcs, foot, 0.3, latency_s=0.0)
+    fan = continuations(LOOKAHEAD_M)
+    for i, (k, length) in enumerate(zip(arcs.curvature_1pm, arcs.length_m, strict=True)):
+        one = ArcSet(np.array([k]), np.array([length]))
+        cost, end = arc_costs(local, start.x_m, start.y_m, start.yaw_rad, one, foot)
+        best = math.inf
+        for k2, l2 in zip(fan.curvature_1pm, fan.length_m, strict=True):
+            c2, end2 = arc_costs(local, *end[0], ArcSet(np.array([k2]), np.array([l2])), foot)
+            r, c, inside = local.cells(end2[0, :2])
+            if np.isfinite(c2[0]) and inside:
+                best = min(best, c2[0] + dstar.costs_to_goal(np.array([r]), np.array([c]))[0])
+        want = cost[0] + best
+        if math.isinf(want):
+            assert math.isinf(res.via_way_on[i])
+        else:  # same sums in another order
+            assert res.via_way_on[i] == pytest.approx(want, rel=1e-12)
+    assert res.arc_index == int(np.argmin(res.via_way_on))
 
 
 def test_switching_curvature_costs_and_holds_a_symmetric_choice() -> None:
@@ -141,11 +193,10 @@ def test_reverse_for_way_on_backs_out_just_far_enough() -> None:
     got = reverse_for_way_on(local, pose, arcs, foot, max_m=6.0)
     assert got is not None and 0.0 < got <= 6.0
     # slow reference: the first half-metre step from which an arc leaves a way on
-    longer = ArcSet(arcs.curvature_1pm, arcs.length_m + LOOKAHEAD_M)
     want = next(
         d
         for d in np.arange(0.5, 6.01, 0.5)
-        if np.isfinite(arc_costs(local, pose.x_m - d, pose.y_m, 0.0, longer, foot)[0]).any()
+        if any(_slow_way_on(local, Pose2D(0, pose.x_m - d, pose.y_m, 0.0), arcs, foot))
     )
     assert math.isclose(got, float(want))
     boxed = cost.copy()
