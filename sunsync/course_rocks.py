@@ -12,8 +12,9 @@ describes the terrain as "impassable gullies interspersed at low density" with
 across; the same coverage scattered as single boulders (one per ~6 m^2 at 6.9 %)
 leaves gaps under the 1.8 m rover's width everywhere, a field that section 3.1's
 simulation ("one obstacle per 10 m^2") and the paper's courses were not. Fields are
-added one at a time until the realised boulder coverage (`covered_fraction`, on a fine
-raster) reaches the asked fraction, so the figure is measured, not expected. Start and
+added one at a time, the last only in part (its boulders from its centre out), until
+the realised boulder coverage (`covered_fraction`, on a fine raster) reaches the asked
+fraction, so the figure is measured, not expected. Start and
 goal keep a clear disc so that the rover is not dropped onto a rock and the goal can
 be reached.
 
@@ -31,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sunsync.datasets.terrain import Dem
+from sunsync.navigation.grid_dijkstra import dijkstra_to_goal
 from sunsync.sim.ground import refine_ground
 from sunsync.sim.physics_world import PhysicsWorld
 from sunsync.sim.rocks import BOULDER_DIAMETER_M, Rocks, sample_diameters_m, scatter_rocks
@@ -38,8 +40,8 @@ from sunsync.sim.tiles import TileSpec
 
 FloatArray = NDArray[np.float64]
 MEAN_SAMPLE = 20000  # diameters drawn to estimate the mean footprint (fixed seed)
-FIELD_RADIUS_M = (1.0, 3.0)  # boulder-field radii, uniform (assumed: Fig. 24's hazard circles)
-FIELD_FILL = 0.5  # fraction of a field's area its boulders cover, in expectation (assumed)
+FIELD_RADIUS_M = (2.5, 6.0)  # boulder-field radii, uniform (assumed: Fig. 24's hazard circles)
+FIELD_FILL = 0.8  # fraction of a field's area its boulders cover, in expectation (assumed)
 COVERAGE_CELL_M = 0.1  # raster on which the realised coverage is measured
 
 
@@ -86,11 +88,17 @@ def course_rocks(
     pool = pool.subset(np.flatnonzero(keep))
     if density_fraction == 0.0 or len(pool) == 0:
         return pool.subset(np.zeros(0, dtype=np.intp))
-    # enough fields to cover the corridor several times over; the search takes a prefix
+    # enough fields to cover the corridor several times over; the search takes a prefix.
+    # Centres fall up to a field radius outside the corridor too, so that its edges are
+    # as thick with boulders as its middle (else the rover drove along an edge)
     mean_area = math.pi * float(np.mean(np.square(FIELD_RADIUS_M)))
-    n_fields = max(int(8 * size[0] * size[1] / mean_area), 1)
+    reach = FIELD_RADIUS_M[1]
+    n_fields = max(int(8 * (size[0] + 2 * reach) * (size[1] + 2 * reach) / mean_area), 1)
     centres = np.column_stack(
-        [rng.uniform(xmin, xmax, n_fields), rng.uniform(ymin, ymax, n_fields)]
+        [
+            rng.uniform(xmin - reach, xmax + reach, n_fields),
+            rng.uniform(ymin - reach, ymax + reach, n_fields),
+        ]
     )
     radii = rng.uniform(*FIELD_RADIUS_M, n_fields)
     # the first field each pool boulder falls in (n_fields where none)
@@ -103,28 +111,49 @@ def course_rocks(
     )
     first = np.where(inside.any(axis=1), inside.argmax(axis=1), n_fields)
 
-    def with_fields(k: int) -> Rocks:
-        return pool.subset(np.flatnonzero(first < k))
+    # boulders in order of their field, and within a field outward from its centre: a
+    # prefix is whole fields plus the inner part of one, so the asked fraction is met
+    # to about one boulder rather than one field
+    field = np.minimum(first, n_fields - 1)
+    out_m = np.hypot(*(pool.centres_m[:, :2] - centres[field]).T)
+    order = np.lexsort((out_m, first))
+    order = order[first[order] < n_fields]
 
-    lo, hi = 0, n_fields  # the fewest fields whose boulders cover the fraction
+    def prefix(k: int) -> Rocks:
+        return pool.subset(np.sort(order[:k]))
+
+    lo, hi = 0, len(order)  # the fewest boulders whose cover reaches the fraction
     while lo < hi:
         mid = (lo + hi) // 2
-        if covered_fraction(with_fields(mid), origin, size, COVERAGE_CELL_M) >= density_fraction:
+        if covered_fraction(prefix(mid), origin, size, COVERAGE_CELL_M) >= density_fraction:
             hi = mid
         else:
             lo = mid + 1
-    return with_fields(lo)
+    return prefix(lo)
 
 
 def covered_fraction(
     rocks: Rocks, origin_xy_m: tuple[float, float], size_m: tuple[float, float], cell_m: float
 ) -> float:
     """Fraction of the rectangle under at least one rock's bounding disc (raster)."""
+    return float(covered_raster(rocks, origin_xy_m, size_m, cell_m).mean())
+
+
+def covered_raster(
+    rocks: Rocks,
+    origin_xy_m: tuple[float, float],
+    size_m: tuple[float, float],
+    cell_m: float,
+    grow_m: float = 0.0,
+) -> NDArray[np.bool_]:
+    """Cells (rows along y) whose centre lies within a rock's bounding disc grown by
+    `grow_m`."""
     nx, ny = max(round(size_m[0] / cell_m), 1), max(round(size_m[1] / cell_m), 1)
     covered = np.zeros((ny, nx), dtype=np.bool_)
     if len(rocks) == 0:
-        return 0.0
-    k = math.ceil(float(rocks.radii_m.max()) / cell_m) + 1
+        return covered
+    radii = rocks.radii_m + grow_m
+    k = math.ceil(float(radii.max()) / cell_m) + 1
     offs = np.arange(-k, k + 1)
     dr, dc = (a.ravel() for a in np.meshgrid(offs, offs, indexing="ij"))
     c = np.floor((rocks.centres_m[:, 0] - origin_xy_m[0]) / cell_m).astype(np.int64)
@@ -132,10 +161,36 @@ def covered_fraction(
     rr, cc = r[:, None] + dr, c[:, None] + dc
     cx = origin_xy_m[0] + (cc + 0.5) * cell_m - rocks.centres_m[:, 0:1]
     cy = origin_xy_m[1] + (rr + 0.5) * cell_m - rocks.centres_m[:, 1:2]
-    hit = (np.hypot(cx, cy) <= rocks.radii_m[:, None]) & (rr >= 0) & (rr < ny)
+    hit = (np.hypot(cx, cy) <= radii[:, None]) & (rr >= 0) & (rr < ny)
     hit &= (cc >= 0) & (cc < nx)
     covered[rr[hit], cc[hit]] = True
-    return float(covered.mean())
+    return covered
+
+
+def truth_path_m(
+    rocks: Rocks,
+    start_xy_m: tuple[float, float],
+    goal_xy_m: tuple[float, float],
+    origin_xy_m: tuple[float, float],
+    size_m: tuple[float, float],
+    grow_m: float,
+    cell_m: float = 0.2,
+) -> float | None:
+    """The shortest 8-connected path from start to goal around the rocks grown by
+    `grow_m` (the rover's half-width and clearance), knowing them all: whether the
+    course can be driven at all by a rover of that width (turning radius ignored), and
+    how long the way is; None when the rocks close it."""
+    blocked = covered_raster(rocks, origin_xy_m, size_m, cell_m, grow_m)
+    cost = np.where(blocked, np.inf, 1.0)
+
+    def cell(xy: tuple[float, float]) -> tuple[int, int]:
+        c = math.floor((xy[0] - origin_xy_m[0]) / cell_m)
+        r = math.floor((xy[1] - origin_xy_m[1]) / cell_m)
+        return min(max(r, 0), cost.shape[0] - 1), min(max(c, 0), cost.shape[1] - 1)
+
+    start = cell(start_xy_m)
+    dist = dijkstra_to_goal(cost, cell(goal_xy_m), cell_m, stop_at=start)[start]
+    return float(dist) if math.isfinite(dist) else None
 
 
 def add_course_rocks(world: PhysicsWorld, rocks: Rocks) -> None:

@@ -3,8 +3,12 @@ section 3.4, issue 7's "Obstacle courses and injection").
 
 A course starts at the scenario's mission start and runs `length_m` east (the map's
 +x) to its goal. Boulders cover `density_fraction` of a corridor `corridor_width_m`
-wide around the straight line (`sunsync.course_rocks`: 6 m clear about start and
-goal), on top of the world's own small rocks. Seed i is course i: its ground detail,
+wide around the straight line (`sunsync.course_rocks`: `CLEAR_RADIUS_M` clear about
+start and goal), on top of the world's own small rocks. By default the corridor is
+as wide as the navigator's grid (`ClosedLoopConfig.map_margin_m` each side of the
+line), so that the density is that of all the ground the rover can drive through
+(section 3.4); a narrower corridor left a free lane along its edges, which the rover
+took, 11 m off the line. Seed i is course i: its ground detail,
 small rocks, boulders and sensor noise all follow from it. Each seed runs on its own
 and records its outcome (an exception is recorded as that seed's error, and the
 others go on):
@@ -13,7 +17,13 @@ others go on):
   position within that radius plus 0.5 m (`sunsync.closed_loop`);
 - collisions: the world's count (issue 4's rule);
 - heading error: mean |heading - bearing to the goal| over driving time (Fig. 25);
-- mission and driving time; compute per navigation cycle, stereo excluded.
+- mission and driving time; compute per navigation cycle, stereo excluded;
+- truth_path_m: the shortest way from start to goal around the true boulders grown by
+  the rover's half-width and clearance (`course_rocks.truth_path_m`), and draws: how
+  many layouts were drawn to get one that leaves such a way. A layout that closes the
+  grid's width is no course: no rover of that width could drive it, while the paper's
+  rover drove its 30 % terrain; so a course is drawn again until its boulders leave a
+  way, and the fraction of layouts that did is reported.
 
 A seed succeeds when the goal is reached with zero collisions.
 """
@@ -30,13 +40,14 @@ from typing import Any
 
 import numpy as np
 
-from sunsync.closed_loop import ClosedLoopConfig, run_closed_loop
+from sunsync.closed_loop import ClosedLoopConfig, half_width_m, run_closed_loop
 from sunsync.closed_loop_result import ClosedLoopResult
 from sunsync.course_rocks import (
     COVERAGE_CELL_M,
     corridor_ground,
     course_rocks,
     covered_fraction,
+    truth_path_m,
 )
 from sunsync.datasets.errors import SunsyncError
 from sunsync.datasets.scenarios import Scenario, load_scenario, load_terrain
@@ -47,15 +58,23 @@ from sunsync.sim.rocks import Rocks
 # the 1.05 m grown half-width (assumed; at 3 m and 6 m the rover met a boulder field
 # within its first few metres, with no room to turn)
 CLEAR_RADIUS_M = 8.0
+# layouts drawn per course before giving up (at 30 % about one in five leaves a way)
+MAX_DRAWS = 100
 
 
 @dataclass(frozen=True)
 class CourseSpec:
     density_fraction: float
     length_m: float = 100.0
-    corridor_width_m: float = 20.0  # assumed: wide enough that going around costs more
+    corridor_width_m: float | None = None  # None: the navigator grid's width
     scenario: str = "devon-2001"
     config: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
+
+    @property
+    def width_m(self) -> float:
+        if self.corridor_width_m is not None:
+            return self.corridor_width_m
+        return 2.0 * self.config.map_margin_m
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.density_fraction < 1.0:
@@ -77,21 +96,37 @@ class Course:
     goal_xy_m: tuple[float, float]
     rocks: Rocks
     covered_fraction: float
+    truth_path_m: float  # `course_rocks.truth_path_m` over the navigator's grid
+    draws: int  # layouts drawn until one left a way
 
 
 def make_course(scenario: Scenario, spec: CourseSpec, seed: int) -> Course:
-    """Course `seed`: start, goal and the boulders of its corridor."""
+    """Course `seed`: start, goal and the boulders of its corridor, drawn again (a new
+    layout from the same seed) until the boulders leave a way for the rover's width
+    (`truth_path_m`), at most `MAX_DRAWS` times."""
     sx, sy = scenario.mission.start_xy_m
     start = (float(sx), float(sy))
     goal = (float(sx + spec.length_m), float(sy))
-    origin = (start[0], start[1] - spec.corridor_width_m / 2)
-    size = (spec.length_m, spec.corridor_width_m)
+    origin = (start[0], start[1] - spec.width_m / 2)
+    size = (spec.length_m, spec.width_m)
     ground = corridor_ground(load_terrain(scenario).dem, spec.config.tiles, seed, origin, size)
-    rng = np.random.default_rng([seed, 8, round(spec.density_fraction * 1e6)])
-    rocks = course_rocks(
-        ground, spec.density_fraction, rng, np.array([start, goal]), CLEAR_RADIUS_M
+    margin = spec.config.map_margin_m
+    grid_origin = (start[0] - margin, start[1] - margin)
+    grid_size = (spec.length_m + 2 * margin, 2 * margin)
+    grow = half_width_m(scenario) + spec.config.clearance_m
+    for draw in range(1, MAX_DRAWS + 1):
+        rng = np.random.default_rng([seed, 8, round(spec.density_fraction * 1e6), draw])
+        clear = np.array([start, goal])
+        rocks = course_rocks(ground, spec.density_fraction, rng, clear, CLEAR_RADIUS_M)
+        way = truth_path_m(rocks, start, goal, grid_origin, grid_size, grow)
+        if way is not None:
+            covered = covered_fraction(rocks, origin, size, COVERAGE_CELL_M)
+            return Course(seed, start, goal, rocks, covered, way, draw)
+    raise SunsyncError(
+        f"course {seed} at --density-fraction {spec.density_fraction}: none of {MAX_DRAWS} "
+        f"boulder layouts leaves a way {2 * grow:.2f} m wide across the "
+        f"{2 * margin:g} m-wide grid; ask for a lower density"
     )
-    return Course(seed, start, goal, rocks, covered_fraction(rocks, origin, size, COVERAGE_CELL_M))
 
 
 def run_course(
@@ -105,6 +140,8 @@ def run_course(
         course = make_course(scenario, spec, seed)
         row["boulders"] = len(course.rocks)
         row["covered_fraction"] = course.covered_fraction
+        row["truth_path_m"] = course.truth_path_m
+        row["draws"] = course.draws
         result = run_closed_loop(
             scenario,
             seed,
@@ -136,6 +173,7 @@ def outcome(result: ClosedLoopResult) -> dict[str, Any]:
 def aggregate(spec: CourseSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Success rate, collisions, heading error (weighted by driving time) and compute."""
     ok = [r for r in rows if "error" not in r]
+    drawn = [r for r in rows if "draws" in r]
     driving = sum(r["driving_s"] for r in ok)
     heading = (
         sum(r["heading_error_deg"] * r["driving_s"] for r in ok) / driving if driving else None
@@ -146,7 +184,7 @@ def aggregate(spec: CourseSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "scenario": spec.scenario,
         "density_fraction": spec.density_fraction,
         "length_m": spec.length_m,
-        "corridor_width_m": spec.corridor_width_m,
+        "corridor_width_m": spec.width_m,
         "goal_radius_m": spec.config.goal_radius_m,
         "stereo_size_px": list(spec.config.stereo_size_px),
         "seeds": len(rows),
@@ -154,6 +192,8 @@ def aggregate(spec: CourseSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "success_rate": sum(bool(r["success"]) for r in rows) / len(rows) if rows else None,
         "reached_rate": sum(bool(r.get("reached")) for r in rows) / len(rows) if rows else None,
         "collisions": sum(r["collisions"] for r in ok),
+        # of the layouts drawn, the fraction whose boulders left a way (make_course)
+        "passable_fraction": len(drawn) / sum(r["draws"] for r in drawn) if drawn else None,
         "heading_error_deg": heading,
         "covered_fraction_mean": statistics.fmean(r["covered_fraction"] for r in ok)
         if ok

@@ -17,7 +17,7 @@ from sunsync.sim.tiles import TileSpec
 
 from sunsync.closed_loop import ClosedLoopConfig, run_closed_loop, steering_command
 from sunsync.closed_loop_result import heading_errors_rad
-from sunsync.course_rocks import corridor_ground, course_rocks, covered_fraction
+from sunsync.course_rocks import corridor_ground, course_rocks, covered_fraction, truth_path_m
 
 
 def test_planar_delta_then_compose_recovers_the_odometry_pose() -> None:
@@ -102,9 +102,51 @@ def test_course_rocks_cover_the_asked_fraction() -> None:
     ground = corridor_ground(load_terrain(sc).dem, TileSpec(), 5, origin, size)
     for d in (0.069, 0.2):
         rocks = course_rocks(ground, d, np.random.default_rng(4), np.zeros((0, 2)), 0.0)
-        # one 800 m^2 corridor of ~1 m^2 rocks: the Poisson count's spread is ~20 %
-        assert abs(covered_fraction(rocks, origin, size, 0.1) - d) < 0.35 * d
+        # reached, overshot by at most one boulder: 2 m across, 3.1 m^2 of the 800 m^2
+        got = covered_fraction(rocks, origin, size, 0.1)
+        assert d <= got < d + 3.2 / 800.0
         assert np.all(rocks.heights_m > 0.2)  # every course rock is impassable (section 2.1)
+
+
+def _discs(xy_m: list[tuple[float, float]], radius_m: float) -> Rocks:
+    """Cylinder-like stand-ins: only centres and bounding radii matter to the raster."""
+    n = len(xy_m)
+    centres = np.column_stack([np.asarray(xy_m, dtype=np.float64), np.zeros(n)])
+    hull = np.zeros((4, 3))
+    return Rocks(
+        centres,
+        np.full(n, 0.5),
+        np.full(n, radius_m),
+        (hull,) * n,
+        np.zeros(n, dtype=np.intp),
+        np.full(n, 2 * radius_m),
+        np.zeros(n),
+    )
+
+
+def test_truth_path_goes_round_a_wall_through_its_gap_and_is_none_when_closed() -> None:
+    # a wall of 0.5 m discs across a 20 m-wide, 40 m-long grid at x = 20 m, with a 5 m
+    # gap between disc edges centred 6 m off the line; grown by 1.2 m (half-width + clearance)
+    origin, size, grow = (0.0, -10.0), (40.0, 20.0), 1.2
+    ys = [y for y in np.arange(-10.0, 10.01, 0.5) if not 3.0 < y < 9.0]
+    wall = _discs([(20.0, float(y)) for y in ys], 0.5)
+    got = truth_path_m(wall, (2.0, 0.0), (38.0, 0.0), origin, size, grow)
+    assert got is not None
+    # the way through the gap: at least the straight legs via its centre (6 m off), at
+    # most those plus the 8-connected grid's detour (<= 8.3 % over a straight line) and
+    # a cell at each end
+    via = 2 * math.hypot(18.0, 6.0)
+    assert via - 0.4 <= got <= via * 1.083 + 0.4
+    closed = _discs([(20.0, float(y)) for y in np.arange(-10.0, 10.01, 0.5)], 0.5)
+    assert truth_path_m(closed, (2.0, 0.0), (38.0, 0.0), origin, size, grow) is None
+    # a gap narrower than the grown rover (2.0 m between disc edges < 2 x 1.2 m) is closed
+    narrow = [y for y in np.arange(-10.0, 10.01, 0.5) if not 4.6 < y < 7.4]
+    assert (
+        truth_path_m(
+            _discs([(20.0, y) for y in narrow], 0.5), (2.0, 0.0), (38.0, 0.0), origin, size, grow
+        )
+        is None
+    )
 
 
 def _boulder(x_m: float, y_m: float, z_m: float, diameter_m: float) -> Rocks:
