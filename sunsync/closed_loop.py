@@ -121,7 +121,11 @@ class ClosedLoopConfig:
 
     speed_mps: float = 0.3
     goal_radius_m: float = 2.0
-    stereo_size_px: tuple[int, int] = (320, 240)
+    # the paper's 640 x 480 cameras, at which perception's accuracy figures are measured
+    # (benchmarks/perception.py); at 320 x 240 a course's map held four times the
+    # impassable cells that no rock explains (course 2 at 6.9 %: 961 against 226, 43 % of
+    # all impassable cells against 15 %), grown into walls the rover detoured round
+    stereo_size_px: tuple[int, int] = (640, 480)
     laser_rate_hz: float = 5.0
     cycle_hz: float = CYCLE_HZ
     map_margin_m: float = 12.0
