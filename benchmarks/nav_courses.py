@@ -25,6 +25,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from sunsync.cli import parse_stereo_size
+from sunsync.closed_loop import ClosedLoopConfig
 from sunsync.nav_course import CourseSpec, aggregate, run_course
 from sunsync.outputs import write_json_atomic
 
@@ -42,14 +44,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--densities", default="0.069,0.2,0.3")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None, help="write each density's summary.json")
+    ap.add_argument("--stereo-px", default="640x480", help="stereo resolution WxH")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    config = ClosedLoopConfig(stereo_size_px=parse_stereo_size(a.stereo_px))
     densities = [float(d) for d in a.densities.split(",")]
-    result: dict[str, Any] = {"seeds": a.seeds, "length_m": a.length_m}
+    result: dict[str, Any] = {"seeds": a.seeds, "length_m": a.length_m, "stereo_px": a.stereo_px}
     rtf: list[float] = []
     compute: list[float] = []
     for d in densities:
-        spec = CourseSpec(d, a.length_m)
+        spec = CourseSpec(d, a.length_m, config=config)
         jobs = [(spec, s) for s in range(a.seeds)]
         if a.workers > 1:
             with ProcessPoolExecutor(a.workers) as pool:

@@ -102,6 +102,10 @@ def mission_run(
     rerun: Annotated[
         bool, typer.Option(help="Also write DIR/mission.rrd, the bag as a rerun recording.")
     ] = False,
+    stereo_px: Annotated[
+        str,
+        typer.Option(help="Physics fidelity: stereo resolution WxH (320x240: faster, noisier)."),
+    ] = "640x480",
     json_out: JsonFlag = False,
 ) -> None:
     """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""
@@ -151,6 +155,7 @@ def mission_run(
             duration_h=duration_h,
             plan_file=plan,
             rerun=rerun,
+            stereo_size_px=parse_stereo_size(stereo_px),
         )
     s = result.summary
     if json_out:
@@ -655,6 +660,17 @@ def sim_drive_command(
     )
 
 
+def parse_stereo_size(text: str) -> tuple[int, int]:
+    """'WxH' (pixels, e.g. '640x480') as (width, height); a SunsyncError otherwise."""
+    w, sep, h = text.lower().partition("x")
+    if sep and w.isdigit() and h.isdigit() and int(w) >= 32 and int(h) >= 24:
+        return int(w), int(h)
+    raise SunsyncError(
+        f"--stereo-px '{text}' is not WIDTHxHEIGHT in pixels of at least 32x24; "
+        "use e.g. 640x480 (the paper's cameras) or 320x240 (faster, noisier maps)"
+    )
+
+
 nav_app = typer.Typer(help="Navigation in the physics world.", no_args_is_help=True)
 app.add_typer(nav_app, name="nav")
 
@@ -671,6 +687,9 @@ def nav_course_command(
     out: Annotated[Path, typer.Option(help="Output directory (summary.json).")] = Path(
         "runs/nav_course"
     ),
+    stereo_px: Annotated[
+        str, typer.Option(help="Stereo resolution WxH (320x240: faster, noisier maps).")
+    ] = "640x480",
     json_out: JsonFlag = False,
 ) -> None:
     """Drive seeded obstacle courses (section 3.4) with the closed loop: rendered stereo,
@@ -679,9 +698,11 @@ def nav_course_command(
     from rich.progress import BarColumn, TextColumn, TimeRemainingColumn
     from rich.table import Table
 
+    from sunsync.closed_loop import ClosedLoopConfig
     from sunsync.nav_course import CourseSpec, format_rows, nav_course
 
-    spec = CourseSpec(density_fraction, length_m, scenario=scenario)
+    config = ClosedLoopConfig(stereo_size_px=parse_stereo_size(stereo_px))
+    spec = CourseSpec(density_fraction, length_m, scenario=scenario, config=config)
     with _progress(
         json_out,
         TextColumn("{task.description}"),

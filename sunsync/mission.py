@@ -79,6 +79,7 @@ def run_mission(
     duration_h: float | None = None,
     plan_file: Path | None = None,
     rerun: bool = False,
+    stereo_size_px: tuple[int, int] | None = None,
 ) -> MissionOutputs:
     """Plan, drive, fuse, report. `on_progress(done_s, total_s)` follows mission time.
     `timeline` injects delays and faults and scripts the operator; `operator_channel`
@@ -87,7 +88,9 @@ def run_mission(
     slice can be run: at most `max_legs` driven legs, or `duration_h` of mission time.
     `plan_file` runs a plan saved by `sunsync plan` (plan.npz) instead of planning; its
     own planner decides whether the executive may replan (TEMPEST's may). `rerun` also
-    writes the bag as a rerun recording, DIR/mission.rrd (`sunsync view`'s)."""
+    writes the bag as a rerun recording, DIR/mission.rrd (`sunsync view`'s).
+    `stereo_size_px` is the physics fidelity's camera resolution (default: the closed
+    loop's, `sunsync.closed_loop.ClosedLoopConfig`)."""
     if profile not in PROFILES:
         raise SunsyncError(f"unknown recording profile {profile!r}; choose from {sorted(PROFILES)}")
     wall0 = time.perf_counter()
@@ -146,7 +149,7 @@ def run_mission(
 
         inputs = PhysicsInputs(
             scenario, ctx, plan, replanner, timeline, operator_channel, seed, until_ns,
-            PROFILES[profile],
+            PROFILES[profile], stereo_size_px,
         )  # fmt: skip
         limits = Limits(max_legs, None if duration_h is None else duration_h * 3600.0)
         data, run, report_path = run_physics_mission(

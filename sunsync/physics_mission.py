@@ -189,7 +189,7 @@ class PhysicsMission:
         timeline: Timeline,
         bag: BagWriter,
         seed: int,
-        config: ClosedLoopConfig | None = None,
+        config: ClosedLoopConfig,
     ) -> None:
         self.scenario = scenario
         self.dem = dem
@@ -201,8 +201,6 @@ class PhysicsMission:
         self.bag = bag
         self.start_ns = plan.start_ns
         first, _ = onboard.executive.target(plan.start_ns)
-        if config is None:  # a leg's goal region is the executive's arrival distance
-            config = ClosedLoopConfig(goal_radius_m=onboard.executive.config.arrive_m)
         start = (float(plan.xy_m[0, 0]), float(plan.xy_m[0, 1]))
         self.loop = ClosedLoop(
             scenario,
@@ -627,6 +625,7 @@ class PhysicsInputs:
     seed: int
     until_ns: int  # the mission is stopped at this time at the latest
     record: RecordingProfile
+    stereo_size_px: tuple[int, int] | None = None  # None: the closed loop's default
 
 
 def run_physics_mission(
@@ -650,9 +649,14 @@ def run_physics_mission(
         bag.write("/plan", plan.path_record())
         bag.write("/plan/waypoints", plan.waypoints_record())
         bag.write("/autonomy/mode", onboard.autonomy.changes[0].record())
-        mission = PhysicsMission(
-            sc, ctx.dem, plan, sun, ctx.lighting, onboard, inputs.timeline, bag, inputs.seed
+        config = ClosedLoopConfig(
+            goal_radius_m=onboard.executive.config.arrive_m,  # a leg's goal region
+            stereo_size_px=inputs.stereo_size_px or ClosedLoopConfig.stereo_size_px,
         )
+        mission = PhysicsMission(
+            sc, ctx.dem, plan, sun, ctx.lighting, onboard, inputs.timeline, bag, inputs.seed,
+            config,
+        )  # fmt: skip
         lap("world_setup")
         try:
             run = mission.run(inputs.until_ns, limits, on_progress)

@@ -191,3 +191,19 @@ def test_plan_on_a_user_dem_writes_every_file(tmp_path: Path) -> None:
     header = (out / "plan.csv").read_text().splitlines()[0]
     assert "required_wh" in header and "sun_panel_azimuth_deg" in header
     _one_line_error(["plan", "--dem", str(tmp_path / "dem.tif")], "--start-enu-m")
+
+
+@pytest.mark.parametrize(
+    "command", [["nav", "course"], ["mission", "run", "--fidelity", "physics"]]
+)
+@pytest.mark.parametrize("bad", ["640", "640x", "x480", "640*480", "16x12", "-640x480"])
+def test_bad_stereo_resolution_is_one_line(command: list[str], bad: str, tmp_path: Path) -> None:
+    _one_line_error([*command, "--stereo-px", bad, "--out", str(tmp_path)], "e.g. 640x480")
+    assert not any(tmp_path.iterdir())  # refused before anything ran
+
+
+def test_stereo_resolution_parses_width_by_height() -> None:
+    from sunsync.cli import parse_stereo_size
+
+    assert parse_stereo_size("640x480") == (640, 480)
+    assert parse_stereo_size("320X240") == (320, 240)
