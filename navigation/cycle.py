@@ -74,10 +74,10 @@ class CycleResult:
     compute_s: float
 
 
-def sync_dstar(dstar: DStarLite, local: LocalMap) -> int:
-    """Steps 2-3 into D*: the map's effective costs replace D*'s where they differ
-    (one batch); returns how many cells changed."""
-    eff = local.effective_cost()
+def sync_dstar(dstar: DStarLite, local: LocalMap, effective: FloatArray | None = None) -> int:
+    """Steps 2-3 into D*: the map's effective costs (`effective`, when the caller has
+    them) replace D*'s where they differ (one batch); returns how many cells changed."""
+    eff = local.effective_cost() if effective is None else effective
     changed = np.flatnonzero(eff.ravel() != dstar.costs.ravel())
     if changed.size == 0:
         return 0
@@ -102,7 +102,8 @@ def navigation_cycle(
     executed, along which the pose is advanced by `latency_s` (default: this cycle's
     measured compute time)."""
     t0 = time.perf_counter()
-    sync_dstar(dstar, local)
+    eff = local.effective_cost()
+    sync_dstar(dstar, local, eff)
     lat = latency_s
     if lat is None:
         lat = time.perf_counter() - t0
@@ -116,7 +117,6 @@ def navigation_cycle(
     predicted = Pose2D(pose.t_ns + round(lat * 1e9), x, y, yaw)
     r, c, _ = local.cells(np.array([x, y]))
     dstar.move_start((int(r), int(c)))
-    eff = local.effective_cost()
     cost, ends = arc_costs_from(local, np.array([[x, y, yaw]]), arcs, footprint, effective=eff)
     cost, ends = cost[0], ends[0]
     to_goal = _costs_to_goal(local, dstar, ends, cost)
@@ -127,7 +127,7 @@ def navigation_cycle(
     totals = total_costs(cost, to_goal) + switch
     via = np.full(len(arcs), np.inf)
     if lookahead_m > 0:
-        via = cost + _best_continuation(local, eff, dstar, ends, cost, footprint, lookahead_m)
+        via = cost + _best_continuation(local, eff, dstar, ends, to_goal, footprint, lookahead_m)
         via += switch
     choice = via if np.any(np.isfinite(via)) else totals
     best = int(np.argmin(choice))
@@ -165,15 +165,16 @@ def _best_continuation(
     eff: FloatArray,
     dstar: DStarLite,
     ends: FloatArray,
-    cost: FloatArray,
+    to_goal: FloatArray,
     footprint: Footprint,
     lookahead_m: float,
 ) -> FloatArray:
     """Per arc: the least continuation cost plus cost-to-goal from the continuation's
-    end; inf for an arc that is blocked or leaves no way on."""
+    end; inf for an arc that is blocked, ends off the map (`to_goal` inf) or leaves no
+    way on."""
     fan = continuations(lookahead_m)
-    free = np.isfinite(_costs_to_goal(local, dstar, ends, cost))  # free, ending on the map
-    out = np.full(cost.shape, np.inf)
+    free = np.isfinite(to_goal)
+    out = np.full(to_goal.shape, np.inf)
     if not np.any(free):
         return out
     c2, ends2 = arc_costs_from(local, ends[free], fan, footprint, effective=eff)
