@@ -57,12 +57,6 @@ from sunsync.datasets.bags import BagWriter, Storage
 from sunsync.datasets.bags.profiles import RecordingProfile
 from sunsync.datasets.injection import Timeline, apply_faults
 from sunsync.datasets.lighting import LightingMaps
-from sunsync.datasets.records import (
-    BumperEvent,
-    Diagnostics,
-    DiagnosticStatus,
-    HardwareStatus,
-)
 from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.sunlight import Ephemeris
 from sunsync.datasets.sunlight.table import SunTable
@@ -72,22 +66,20 @@ from sunsync.localization.fusion import FusedTrajectory
 from sunsync.localization.metrics import ate_rmse_m
 from sunsync.mission_data import MissionData
 from sunsync.navigation.executive import Replanner
-from sunsync.navigation.health import NOMINAL_BUS_V, PROCESSES
 from sunsync.onboard import Onboard
+from sunsync.physics_status import status_records, whole_second_samples
 from sunsync.plan_run import PlanningContext
 from sunsync.planning.plan import Plan
 from sunsync.sim.comm import CommLink, CommLinkConfig
 from sunsync.sim.kinematic import TruthLog
 from sunsync.sim.physics_world import PHYSICS_DT_S, WorldState
-from sunsync.sim.power_truth import PowerSeries, PowerTruth, drive_power_w
+from sunsync.sim.power_truth import PowerSeries, PowerTruth
 
 FloatArray = NDArray[np.float64]
 Records = list[tuple[str, object]]
 
 PARK_STEP_S = 60.0  # mission time per parked step while all is well
 HOLD_PHYSICS_S = 20.0  # stopped this long by a fault or a mode: park instead of stepping
-STATUS_HZ = 2.0  # /hardware/status and the parked /bumper (as the kinematic world)
-HEARTBEAT_HZ = 1.0  # /diagnostics heartbeats
 MOVING_MPS = 0.05  # true ground speed above this counts as driving
 MAX_LEG_TRIES = 3  # a node not reached after this many legs in a row ends the mission
 # A node the rover came this close to and is leaving again counts as passed, and the
@@ -444,34 +436,26 @@ class PhysicsMission:
         wall0 = time.perf_counter()
         t_end = states[-1].t_ns
         t_from = self.last_status_ns
-        if parked_from_ns is not None:  # one held state: sample it on the 1 Hz grid
-            grid = np.arange(
-                -(-(t_from + 1) // NS_PER_S) * NS_PER_S, t_end + 1, NS_PER_S, dtype=np.int64
-            )
-            s = states[-1]
-            n = grid.size
-            pos = np.tile(s.position_m, (n, 1))
-            quat = np.tile(s.quat_wxyz, (n, 1))
-            effort = np.zeros((n, 4))
-            speed = np.zeros((n, 4))
-        else:
-            whole = [x for x in states if x.t_ns % NS_PER_S == 0]
-            grid = np.array([x.t_ns for x in whole], dtype=np.int64)
-            pos = np.array([x.position_m for x in whole]).reshape(-1, 3)
-            quat = np.array([x.quat_wxyz for x in whole]).reshape(-1, 4)
-            effort = np.array([x.wheel_torque_nm for x in whole]).reshape(-1, 4)
-            speed = np.array([x.wheel_radps for x in whole]).reshape(-1, 4)
+        parked = parked_from_ns is not None
+        grid, pos, quat, effort, speed = whole_second_samples(states, t_from, parked)
         out: Records = []
         if grid.size:
             series = self._power(grid, pos, quat, effort, speed)
             out += self.power.records(series)
             out += self.comm.records(grid, pos)
-            self._log_truth(grid, pos, quat, series, parked_from_ns is not None, states)
-        out += self._status(t_from, t_end, states)
+            self._log_truth(grid, pos, quat, series, parked, states)
+        out += status_records(
+            t_from,
+            t_end,
+            states,
+            self.scenario.rover.locomotion.drive_efficiency,
+            self.loop.command.speed_mps == 0.0,
+            self.loop.stereo_valid_fraction,
+        )
         self.last_status_ns = t_end
         out = self._apply_faults(out)
         self._write(out)
-        if parked_from_ns is None:  # the driving profile's share (parking is timed apart)
+        if not parked:  # the driving profile's share (parking is timed apart)
             self.profile.world_records_s += time.perf_counter() - wall0
         result = self.onboard.process([*records, *out], t_end)
         self._write(result.records)
@@ -495,45 +479,6 @@ class PhysicsMission:
             covered = (t_ns >= self.lighting.t_ns[0]) & (t_ns <= self.lighting.t_ns[-1])
             far = covered & self.lighting.shadowed_at(self.dem, t_ns, position_m[:, :2])
         return self.power.step(t_ns, position_m, quat_wxyz, effort_nm, wheel_radps, scene, far)
-
-    def _status(self, t_from: int, t_end: int, states: list[WorldState]) -> Records:
-        """`/hardware/status` at 2 Hz (the true limit switch, motor currents of each
-        drive's power), `/bumper` clear while the rover is not commanded to move (the
-        bumper checks the arc's envelope only when moving) and heartbeats at 1 Hz with
-        the stereo mapper's latest valid fraction."""
-        out: Records = []
-        period = round(NS_PER_S / STATUS_HZ)
-        fast = np.arange(-(-(t_from + 1) // period) * period, t_end + 1, period, dtype=np.int64)
-        stamps = np.array([x.t_ns for x in states], dtype=np.int64)
-        eff = self.scenario.rover.locomotion.drive_efficiency
-        still = self.loop.command.speed_mps == 0.0
-        for t in fast.tolist():
-            k = max(int(np.searchsorted(stamps, t, side="right")) - 1, 0)
-            x = states[k]
-            a = drive_power_w(x.wheel_torque_nm, x.wheel_radps, eff) / NOMINAL_BUS_V
-            amps = (float(a[0]), float(a[1]), float(a[2]), float(a[3]))
-            out.append(
-                ("/hardware/status", HardwareStatus(t, x.limit_switch, (True,) * 4, amps, ()))
-            )
-            if still:
-                out.append(("/bumper", BumperEvent(t, "front_axle", False, None, None)))
-        beat = round(NS_PER_S / HEARTBEAT_HZ)
-        valid = self.loop.stereo_valid_fraction
-        for t in range(-(-(t_from + 1) // beat) * beat, t_end + 1, beat):
-            statuses = tuple(
-                DiagnosticStatus(
-                    p,
-                    0,
-                    "ok",
-                    "hyperion",
-                    (("heartbeat_ns", str(t)), ("stereo_valid_fraction", f"{valid:.3f}"))
-                    if p == "stereo_mapper" and valid is not None
-                    else (("heartbeat_ns", str(t)),),
-                )
-                for p in PROCESSES
-            )
-            out.append(("/diagnostics", Diagnostics(t, statuses)))
-        return out
 
     def _write(self, records: Records) -> None:
         for topic, record in records:
