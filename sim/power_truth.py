@@ -10,17 +10,19 @@ drive's idle load, and each bus holds half of the scenario's battery (350 Wh in 
 
 Truth the planner never sees: the Sun and flux come from `datasets.sunlight` scaled
 by the scenario's *true* flux factor; each array's direct beam is cut by the fraction
-of its sample points whose ray to the Sun meets terrain or a rock in the tile's
-`WorldScene`; the MPPT output is the true conversion efficiency times the input; the
-locomotion load is the wheels' mechanical power (torque x speed, as pybullet reports)
-through the drive efficiency, without regeneration. The panel equations are the shared
-ones of `datasets.rover.power_balance`, called per array.
+of its sample points whose ray to the Sun meets terrain or a rock of the loaded tiles
+(an `Occluder`: the tiles' `WorldScene`, or the stereo worker that holds it); the MPPT
+output is the true conversion efficiency times the input; the locomotion load is the
+wheels' mechanical power (torque x speed, as pybullet reports) through the drive
+efficiency, without regeneration. The panel equations are the shared ones of
+`datasets.rover.power_balance`, called per array.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,13 +38,20 @@ from sunsync.datasets.rover import (
 )
 from sunsync.datasets.scenarios import Scenario
 from sunsync.datasets.sunlight.table import SunTable
-from sunsync.sim.raycast import WorldScene
 from sunsync.sim.sensors import battery_state
 
 FloatArray = NDArray[np.float64]
 Records = list[tuple[str, object]]
 
 BUSES = ("bus_a", "bus_b")
+
+
+class Occluder(Protocol):
+    """Rays against the world: `sim.raycast.WorldScene`, `sim.stereo_worker.StereoWorker`."""
+
+    def occluded(self, origins_m: FloatArray, directions: FloatArray) -> NDArray[np.bool_]: ...
+
+
 MOVING_RADPS = 1e-3  # a wheel turning faster than this keeps the drive amplifiers busy
 
 
@@ -132,7 +141,7 @@ class PowerTruth:
         quat_wxyz: FloatArray,
         wheel_effort_nm: FloatArray,
         wheel_radps: FloatArray,
-        scene: WorldScene | None = None,
+        scene: Occluder | None = None,
         far_shadowed: NDArray[np.bool_] | None = None,
     ) -> PowerSeries:
         """Advance through samples at `t_ns` (N, increasing, after the last): pose of
@@ -205,7 +214,7 @@ class PowerTruth:
         position_m: FloatArray,
         rot: Rotation,
         sun_enu: FloatArray,
-        scene: WorldScene | None,
+        scene: Occluder | None,
     ) -> FloatArray:
         """(N, 2): the fraction of each array's sample points that see the Sun."""
         n = len(position_m)

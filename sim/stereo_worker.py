@@ -1,4 +1,6 @@
-"""The stereo pair rendered in a second process, overlapping the physics.
+"""The stereo pair rendered in a second process, overlapping the physics; the same
+process answers shadow rays against its scene (the power truth's panel shadowing), so
+that the simulator holds one ray-casting scene of the loaded tiles, not two.
 
 One pair costs ~30 ms of CPU at 320 x 240, more than the physics, the laser and the
 sensor models of a simulated second together, and the renderer holds the GIL for
@@ -10,6 +12,9 @@ the replies come back in order.
 The worker holds a `world_stereo.PairRenderer` built from the same DEM, tile spec and
 seeds as the in-process `WorldStereo`, and gets the same requests in the same order,
 so its images are bit-for-bit those `WorldStereo` renders (tests/sim checks it).
+Shadow-ray queries (`occluded`) are answered in turn with the frames but waited for at
+once; frames that come back meanwhile are kept for `result`. They draw no random
+numbers, so they leave the frames as they would be without them.
 The process is spawned (not forked: the parent may hold pybullet, Embree and BLAS
 threads), so a script that starts a drive must guard its top level with
 `if __name__ == "__main__":`, as multiprocessing requires.
@@ -38,6 +43,7 @@ from sunsync.sim.world_stereo import PairRenderer, Records, front_axle_pose, sce
 
 FloatArray = NDArray[np.float64]
 JOIN_TIMEOUT_S = 10.0
+FRAME, OCCLUDED, ERROR = "frame", "occluded", "error"  # request and reply kinds
 
 
 def _serve(
@@ -48,19 +54,27 @@ def _serve(
     size_px: tuple[int, int],
     seed: int,
 ) -> None:
-    """The worker: one reply (records, render ms) per request, in order; None ends it.
-    An exception is sent back as its traceback (the parent raises it)."""
+    """The worker: one reply per request, in order; None ends it. A frame request
+    (FRAME, t_ns, T_map_front_axle, sun, scene) gets (FRAME, records, render ms); an
+    occlusion request (OCCLUDED, origins, directions, scene) gets (OCCLUDED, hits).
+    `scene`, when not None, replaces the scene first. An exception is sent back as its
+    traceback (the parent raises it)."""
     try:
         pair = PairRenderer(dem, spec, world_seed, size_px, seed)
         while (request := conn.recv()) is not None:
-            t_ns, T, sun, scene = request
+            kind, *args, scene = request
+            if scene is not None:
+                pair.set_scene(scene)
             tic = time.perf_counter()
-            recs = pair.records(t_ns, T, sun, scene)
-            conn.send((recs, (time.perf_counter() - tic) * 1e3))
+            if kind == FRAME:
+                recs = pair.records(*args)
+                conn.send((FRAME, recs, (time.perf_counter() - tic) * 1e3))
+            else:
+                conn.send((OCCLUDED, pair.occluded(*args)))
     except EOFError:  # the parent went away
         return
     except Exception:  # reported to the parent, which raises it typed
-        conn.send(("error", traceback.format_exc()))
+        conn.send((ERROR, traceback.format_exc()))
     finally:
         conn.close()
 
@@ -98,6 +112,7 @@ class StereoWorker:
         self._world: PhysicsWorld | None = None
         self._loads = -1
         self._pending = 0
+        self._frames: deque[Any] = deque()  # frame replies read while awaiting another
         self.render_ms: deque[float] = deque()
 
     def _read(self) -> None:
@@ -108,7 +123,7 @@ class StereoWorker:
                 self._replies.put(None)  # the worker exited
                 return
             self._replies.put(reply)
-            if reply[0] == "error":
+            if reply[0] == ERROR:
                 return
 
     def attach(self, world: PhysicsWorld) -> None:
@@ -119,15 +134,48 @@ class StereoWorker:
     def submit(self, t_ns: int, sun_enu: FloatArray) -> None:
         """Request the pair at `t_ns` at the world's present pose (the scene goes along
         when the tiles changed since the last request)."""
+        pose = front_axle_pose(self._attached())
+        self._send((FRAME, int(t_ns), pose, np.asarray(sun_enu), self._scene()))
+        self._pending += 1
+
+    def occluded(self, origins_m: FloatArray, directions: FloatArray) -> NDArray[np.bool_]:
+        """True where a ray (origins and directions, (..., 3) in map) meets the terrain
+        or a rock: `sim.raycast.WorldScene.occluded` in the worker, waited for (frames
+        still rendering ahead of it go on to `result`). The rays meet the worker's
+        present scene, which follows the tiles with the frames: after a tile change, up
+        to a frame late, the tiles around the rover's previous tile, which still hold
+        the ground within a tile of the rover (a query never waits for a scene build)."""
+        scene = self._scene() if self._loads < 0 else None  # the first request builds one
+        self._send((OCCLUDED, np.asarray(origins_m), np.asarray(directions), scene))
+        while True:
+            reply = self._reply()
+            if reply[0] == OCCLUDED:
+                return np.asarray(reply[1], dtype=bool)
+            self._frames.append(reply)
+
+    def _attached(self) -> PhysicsWorld:
         if self._world is None:
-            raise StereoWorkerError("StereoWorker.submit before attach(world): attach it first")
-        scene, self._loads = scene_if_changed(self._world, self._loads)
-        request = (int(t_ns), front_axle_pose(self._world), np.asarray(sun_enu), scene)
+            raise StereoWorkerError("StereoWorker used before attach(world): attach it first")
+        return self._world
+
+    def _scene(self) -> Any:
+        """The scene of the world's tiles when they changed since the last request."""
+        scene, self._loads = scene_if_changed(self._attached(), self._loads)
+        return scene
+
+    def _send(self, request: tuple[Any, ...]) -> None:
         try:
             self._conn.send(request)
         except (BrokenPipeError, OSError) as exc:
             raise self._died() from exc
-        self._pending += 1
+
+    def _reply(self) -> Any:
+        reply = self._replies.get()
+        if reply is None:
+            raise self._died()
+        if reply[0] == ERROR:
+            raise StereoWorkerError(f"the stereo worker failed:\n{reply[1]}")
+        return reply
 
     @property
     def pending(self) -> int:
@@ -138,13 +186,8 @@ class StereoWorker:
         its render time is appended to `render_ms`."""
         if self._pending == 0:
             raise StereoWorkerError("StereoWorker.result with no frame submitted")
-        reply = self._replies.get()
-        if reply is None:
-            raise self._died()
+        _, recs, ms = self._frames.popleft() if self._frames else self._reply()
         self._pending -= 1
-        if reply[0] == "error":
-            raise StereoWorkerError(f"the stereo worker failed:\n{reply[1]}")
-        recs, ms = reply
         self.render_ms.append(float(ms))
         # rebuilt through their constructors: arrays read-only again, as records are
         return [(topic, replace(rec)) for topic, rec in recs]

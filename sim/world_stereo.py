@@ -69,17 +69,21 @@ class PairRenderer:
         self.texture = ProceduralTexture.seeded(self.rng)
         self.renderer: Any = None
 
-    def records(
-        self, t_ns: int, T_map_front_axle: FloatArray, sun_enu: FloatArray, scene: SceneSpec | None
-    ) -> Records:
-        """The stereo records at `t_ns`; `scene` (when not None) replaces the scene."""
+    def set_scene(self, scene: SceneSpec) -> None:
+        """Build the scene and a renderer over it (the texture and read noise go on)."""
         from sunsync.sim.camera import StereoRenderer
 
-        if scene is not None:
-            built = scene.build(self.dem, self.spec, self.world_seed)
-            self.renderer = StereoRenderer(built, self.rig, self.texture, self.rng)
+        built = scene.build(self.dem, self.spec, self.world_seed)
+        self.renderer = StereoRenderer(built, self.rig, self.texture, self.rng)
+
+    def records(self, t_ns: int, T_map_front_axle: FloatArray, sun_enu: FloatArray) -> Records:
+        """The stereo records at `t_ns` (a scene must be set)."""
         recs, _ = self.renderer.records(t_ns, T_map_front_axle, sun_enu)
         return list(recs)
+
+    def occluded(self, origins_m: FloatArray, directions: FloatArray) -> NDArray[np.bool_]:
+        """True where a ray meets the scene (a scene must be set)."""
+        return np.asarray(self.renderer.scene.occluded(origins_m, directions), dtype=bool)
 
 
 def front_axle_pose(world: PhysicsWorld) -> FloatArray:
@@ -100,21 +104,16 @@ def scene_if_changed(world: PhysicsWorld, loads: int) -> tuple[SceneSpec | None,
 
 class WorldStereo:
     """The stereo pair over a ray-casting scene of the loaded tiles, rebuilt when the
-    tiles change (sim.camera and sim.raycast), rendered in this process."""
+    tiles change (sim.camera and sim.raycast), rendered in this process: the reference
+    the worker process (`sim.stereo_worker`) is checked against."""
 
     def __init__(self, world: PhysicsWorld, size_px: tuple[int, int], seed: int) -> None:
         self.world = world
         self.pair = PairRenderer(world.dem, world.tile_spec, world.seed, size_px, seed)
-        self.rig = self.pair.rig
-        self.texture = self.pair.texture
-        self.rng = self.pair.rng
         self.loads = -1
 
     def records(self, t_ns: int, sun_enu: FloatArray) -> Records:
         scene, self.loads = scene_if_changed(self.world, self.loads)
-        return self.pair.records(t_ns, front_axle_pose(self.world), sun_enu, scene)
-
-    @property
-    def renderer(self) -> Any:
-        """The current `StereoRenderer` (None before the first frame)."""
-        return self.pair.renderer
+        if scene is not None:
+            self.pair.set_scene(scene)
+        return self.pair.records(t_ns, front_axle_pose(self.world), sun_enu)

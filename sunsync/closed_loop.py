@@ -21,6 +21,12 @@ Mission time advances in fixed control ticks (the steering controller's 25 Hz,
   whose changed cells go to D* as one batch, and Table 3's cycle
   (`navigation.cycle`) scores the arcs and picks the next command.
 
+The pair renders in a worker process (`sim.stereo_worker`) while the world steps on,
+so a cycle maps the frame taken at the cycle before (with the camera pose estimated
+then) and plans from the pose estimated now: the map is one cycle, ~0.2 m of driving,
+behind, as on a rover whose perception takes a cycle. A drive's first cycle has no
+earlier frame; the rover stands still through it (nothing is driven unseen).
+
 The cycle's compute is measured without stereo (rendering and matching): once as the
 cycle's own work (`navigation_cycle`'s `compute_s`: D* update, arcs, choice) and once
 with the traversability update and paste. Collisions are the world's (issue 4's rule).
@@ -37,6 +43,7 @@ way a drive gets stuck.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import enum
 import math
@@ -62,7 +69,7 @@ from sunsync.datasets.records import (
     JointStates,
     Odometry,
 )
-from sunsync.datasets.scenarios import Scenario
+from sunsync.datasets.scenarios import Scenario, load_terrain
 from sunsync.localization.live_pose import FusedPose, yaw_of
 from sunsync.localization.sensor_set import Extrinsic
 from sunsync.navigation.arcs import ArcSet, Footprint, LocalMap
@@ -74,7 +81,7 @@ from sunsync.perception.bumper import BumperParams, bumper_event
 from sunsync.perception.stereo import StereoPipeline, stereo_rig
 from sunsync.perception.stereo_params import StereoParams
 from sunsync.perception.traversability import TraversabilityMap, TraversabilityParams
-from sunsync.sim.camera import T_mast_cameras
+from sunsync.sim.camera import StereoRig, T_mast_cameras
 from sunsync.sim.hyperion import LASER_MOUNT_M
 from sunsync.sim.physics_sensors import (
     PhysicsSensorConfig,
@@ -84,8 +91,8 @@ from sunsync.sim.physics_sensors import (
 )
 from sunsync.sim.physics_world import PHYSICS_DT_S, PhysicsWorld, WorldState
 from sunsync.sim.rocks import Rocks
+from sunsync.sim.stereo_worker import StereoWorker
 from sunsync.sim.tiles import TileSpec
-from sunsync.sim.world_stereo import WorldStereo
 from sunsync.sim_drive import (
     GNSS_ANTENNA_M,
     WheelOdometry,
@@ -244,6 +251,9 @@ class ClosedLoop:
         self.bag = bag
         rng = np.random.default_rng(seed)
         sensor_rng, self.axle_rng = rng.spawn(2)
+        dem = load_terrain(scenario).dem
+        # started first: the worker imports the renderer while the world is built
+        self.camera = StereoWorker(dem, self.cfg.tiles, seed, self.cfg.stereo_size_px, seed)
         self.world = PhysicsWorld(
             scenario,
             seed,
@@ -251,6 +261,7 @@ class ClosedLoop:
             start_ns=start_ns,
             start_yaw_rad=start_yaw_rad,
             tiles=self.cfg.tiles,
+            dem=dem,
         )
         if course_rocks is not None and len(course_rocks):
             add_course_rocks(self.world, course_rocks)
@@ -263,8 +274,11 @@ class ClosedLoop:
         self.sensors = PhysicsSensors(sensor_cfg, frame, sensor_rng, self.world.t_ns)
         self.odometry = WheelOdometry(geom)
         self.pose = FusedPose(frame, {"gnss": Extrinsic(GNSS_ANTENNA_M)})
-        self.camera = WorldStereo(self.world, self.cfg.stereo_size_px, seed)
-        self.T_axle_left = T_mast_cameras(self.camera.rig)[0]
+        self.camera.attach(self.world)
+        # the estimated left-camera pose of each frame still rendering, oldest first
+        self.frame_poses: collections.deque[FloatArray] = collections.deque()
+        width_px, height_px = self.cfg.stereo_size_px
+        self.T_axle_left = T_mast_cameras(StereoRig(width_px=width_px, height_px=height_px))[0]
         self.T_axle_laser = T_front_axle_laser(self.world.laser.pitch_down_rad)
         self.pipeline: StereoPipeline | None = None
         tp = self.cfg.traversability
@@ -440,20 +454,60 @@ class ClosedLoop:
     def look(self) -> float | None:
         """One stereo pair rendered and matched where the rover stands, without a
         navigation cycle: the stereo mapper's valid fraction now (a parked rover
-        waiting for imagery to return, section 2.8). None before the first pose."""
+        waiting for imagery to return, section 2.8). None before the first pose. A frame
+        still rendering is mapped first."""
+        T_cam = self._estimated_T_map_camera()
+        if T_cam is None:
+            return self.stereo_valid_fraction
+        self._submit_frame(T_cam)
+        while self.frame_poses:
+            frame, points = self._perceive()
+            self.trav.update(points)
+            self._record_map(frame, self.world.t_ns)
+        return self.stereo_valid_fraction
+
+    def _estimated_T_map_camera(self) -> FloatArray | None:
+        """The left camera in map through the fused pose and the measured axle angles
+        (None before the first pose)."""
         T_map_base = self.estimated_T_map_base()
         if T_map_base is None or self.joint is None:
-            return self.stereo_valid_fraction
-        left, right, left_info, right_info = stereo_pair(
-            self.camera.records(self.world.t_ns, self.sun_enu)
-        )
-        if self.pipeline is None:
-            self.pipeline = StereoPipeline(stereo_rig(left_info, right_info), self.cfg.stereo)
+            return None
         half = self.geom.axle_separation_m / 2
         axle = T_base_front_axle(half, self.joint.positions[4], self.joint.positions[5])
-        res = self.pipeline.process(left, right, T_map_base @ axle @ self.T_axle_left)
+        return np.asarray(T_map_base @ axle @ self.T_axle_left)
+
+    def _submit_frame(self, T_map_camera: FloatArray) -> None:
+        """Ask the worker for the pair at the present true pose."""
+        self.camera.submit(self.world.t_ns, self.sun_enu)
+        self.frame_poses.append(T_map_camera)
+
+    def _perceive(self) -> tuple[Records, FloatArray]:
+        """The oldest frame in flight (waited for) through stereo, with the camera pose
+        estimated when it was taken: its records and its points in map."""
+        tic = time.perf_counter()
+        records = self.camera.result()
+        T_cam = self.frame_poses.popleft()
+        left, right, left_info, right_info = stereo_pair(records)
+        if self.pipeline is None:
+            self.pipeline = StereoPipeline(stereo_rig(left_info, right_info), self.cfg.stereo)
+        res = self.pipeline.process(left, right, T_cam)
         self.stereo_valid_fraction = res.valid_fraction
-        return res.valid_fraction
+        self.log.stereo_ms.append((time.perf_counter() - tic) * 1e3)
+        return records, res.points_map_m
+
+    def _record_map(self, frame: Records, t_ns: int, extra: Records | None = None) -> None:
+        """A frame's records and the traversability map at `t_ns` to the bag."""
+        if self.bag is None:
+            return
+        trav, cert = self.trav.occupancy_grids(t_ns)
+        self._write(
+            [
+                *((k, v) for k, v in frame if not k.startswith("/ground_truth")),
+                ("/traversability", trav),
+                ("/traversability/certainty", cert),
+                *(extra or []),
+            ]
+        )
 
     def estimated_T_map_base(self) -> FloatArray | None:
         """The fused pose now (never ground truth); None before the first keyframe."""
@@ -507,20 +561,17 @@ class ClosedLoop:
         if math.hypot(self.goal_xy_m[0] - x, self.goal_xy_m[1] - y) <= self.cfg.goal_radius_m:
             self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
             return True
-        tic = time.perf_counter()
-        records = self.camera.records(s.t_ns, self.sun_enu)
-        left, right, left_info, right_info = stereo_pair(records)
-        if self.pipeline is None:
-            self.pipeline = StereoPipeline(stereo_rig(left_info, right_info), self.cfg.stereo)
-        half = self.geom.axle_separation_m / 2
-        axle_yaw, axle_roll = self.joint.positions[4], self.joint.positions[5]
-        T_cam = T_map_base @ T_base_front_axle(half, axle_yaw, axle_roll) @ self.T_axle_left
-        res = self.pipeline.process(left, right, T_cam)
-        self.stereo_valid_fraction = res.valid_fraction
-        log.stereo_ms.append((time.perf_counter() - tic) * 1e3)
+        T_cam = self._estimated_T_map_camera()
+        assert T_cam is not None  # the pose and joints are known (above)
+        self._submit_frame(T_cam)
+        if len(self.frame_poses) == 1:  # a drive's first frame: nothing seen yet
+            if self.command.speed_mps != 0.0:
+                self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
+            return False
+        frame, points = self._perceive()
         tic = time.perf_counter()
         self.trav.recentre((x, y))
-        self.trav.update(res.points_map_m)
+        self.trav.update(points)
         self.grid.paste(self.trav)
         local = self.grid.local_map(self.goal_xy_m, self.cfg.goal_radius_m)
         result = navigation_cycle(
@@ -554,16 +605,7 @@ class ClosedLoop:
         else:
             self.blocked_run = 0
         self._set_command(cmd)
-        if self.bag is not None:
-            trav, cert = self.trav.occupancy_grids(s.t_ns)
-            self._write(
-                [
-                    *((k, v) for k, v in records if not k.startswith("/ground_truth")),
-                    ("/traversability", trav),
-                    ("/traversability/certainty", cert),
-                    ("/localization/odometry", _odometry(s.t_ns, T_map_base)),
-                ]
-            )
+        self._record_map(frame, s.t_ns, [("/localization/odometry", _odometry(s.t_ns, T_map_base))])
         return False
 
     def _reverse_m(self, local: LocalMap, pose: Pose2D) -> float:
@@ -654,6 +696,7 @@ class ClosedLoop:
         )
 
     def close(self) -> None:
+        self.camera.close()
         self.world.close()
 
 

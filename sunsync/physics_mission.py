@@ -470,15 +470,15 @@ class PhysicsMission:
         effort_nm: FloatArray,
         wheel_radps: FloatArray,
     ) -> PowerSeries:
-        """The buses' truth, with near shadows from the tiles' scene (once the stereo
-        renderer has built it) and far ones from the lighting maps where they cover."""
-        renderer = self.loop.camera.renderer
-        scene = None if renderer is None else renderer.scene
+        """The buses' truth, with near shadows from the tiles' scene (held by the
+        stereo worker) and far ones from the lighting maps where they cover."""
         far = None
         if self.lighting is not None:
             covered = (t_ns >= self.lighting.t_ns[0]) & (t_ns <= self.lighting.t_ns[-1])
             far = covered & self.lighting.shadowed_at(self.dem, t_ns, position_m[:, :2])
-        return self.power.step(t_ns, position_m, quat_wxyz, effort_nm, wheel_radps, scene, far)
+        return self.power.step(
+            t_ns, position_m, quat_wxyz, effort_nm, wheel_radps, self.loop.camera, far
+        )
 
     def _write(self, records: Records) -> None:
         for topic, record in records:

@@ -188,6 +188,7 @@ def run_sweep(
     on_done: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Run every case on Dask; write DIR/summary.json and return it."""
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
     base = load_scenario(scenario_name)
@@ -195,9 +196,11 @@ def run_sweep(
     t0 = time.perf_counter()
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers or 1, threads_per_worker=1, processes=True, dashboard_address=None
-        )
+        # not daemonic: a physics case starts its own stereo worker process
+        with dask.config.set({"distributed.worker.daemon": False}):
+            cluster = LocalCluster(
+                n_workers=workers or 1, threads_per_worker=1, processes=True, dashboard_address=None
+            )
     client = Client(cluster if cluster is not None else scheduler)
     startup_s = time.perf_counter() - t0
     rows: dict[str, dict[str, Any]] = {}

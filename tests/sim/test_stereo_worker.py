@@ -1,6 +1,7 @@
 """The stereo pair rendered in a worker process: bit-for-bit the in-process
-`WorldStereo`'s frames (across a tile change), and a drive with stereo writes the
-same bag twice, its frames in time order."""
+`WorldStereo`'s frames (across a tile change, with shadow-ray queries between them
+that agree with the in-process scene), and a drive with stereo writes the same bag
+twice, its frames in time order."""
 
 from pathlib import Path
 
@@ -29,13 +30,24 @@ def test_worker_frames_equal_in_process_frames() -> None:
             worker.attach(world)
             expected = []
             loads = world.tiles.loads
+            rng = np.random.default_rng(5)
+            hits: list[bool] = []
             for _ in range(6):
                 expected.append(local.records(world.t_ns, SUN_ENU))
                 worker.submit(world.t_ns, SUN_ENU)
+                # shadow rays between the frames: answered at once, against the scene
+                # the frames have brought (the in-process renderer's, frame for frame)
+                origins = world.state().position_m + rng.uniform(-3.0, 3.0, (64, 3))
+                directions = rng.normal(size=(64, 3))
+                got_hits = worker.occluded(origins, directions)
+                want_hits = local.pair.renderer.scene.occluded(origins, directions)
+                assert got_hits.tolist() == want_hits.tolist()
+                hits += got_hits.tolist()
                 world.set_wheel_speeds(np.full(4, 2.5))
                 for _ in range(25):
                     world.step(0.04)
             assert world.tiles.loads > loads  # the scene was rebuilt on the way
+            assert 0 < sum(hits) < len(hits)  # rays both blocked and free
             got = [worker.result() for _ in expected]
             assert len(worker.render_ms) == len(expected)
     finally:
