@@ -8,10 +8,10 @@
   `cycle_cpu_ms_*` is the same cycle's process CPU time (what it costs the core when
   other processes share the machine; `load_average_1min` says how busy it was).
 - On `sim.camera` renders (640 x 480, the paper's 60 deg / 20 cm pair, 30 deg down,
-  1.5 m up) of a benchmark terrain of hills (0-25 deg) and scattered rocks and
-  boulders (`sim.rocks`), one fresh map per frame, over *visible* patches (centre in
-  the left image, 1-7 m horizontal distance from the camera, not occluded in the
-  true depth image):
+  1.5 m up; the same figures at 320 x 240 carry the suffix `_qvga`) of a benchmark
+  terrain of hills (0-25 deg) and scattered rocks and boulders (`sim.rocks`), one
+  fresh map per frame, over *visible* patches (centre in the left image, 1-7 m
+  horizontal distance from the camera, not occluded in the true depth image):
   - `recall_impassable`: patches whose truth is impassable (a rock >= 30 cm inside
     the patch, or a true slope >= 17 deg) marked impassable (target >= 0.99);
   - `false_impassable`: clearly passable truth (obstacles <= 15 cm, slope <= 12 deg)
@@ -187,11 +187,11 @@ def run(frames: int, seed: int, figure: Path | None) -> dict:
     tparams = TraversabilityParams()
     params = StereoParams()
     out: dict = {"scene": "sim.camera renders of the benchmark terrain (hills + sim.rocks)"}
-    counts = {"imp": 0, "imp_hit": 0, "pas": 0, "pas_false": 0}
-    slope_err: list[np.ndarray] = []
     best: tuple[int, tuple | None] = (-1, None)  # the figure's frame: most impassable cells
-    range_err: list[np.ndarray] = []
     for label, (w, h) in (("vga", (640, 480)), ("qvga", (320, 240))):
+        counts = {"imp": 0, "imp_hit": 0, "pas": 0, "pas_false": 0}
+        slope_err: list[np.ndarray] = []
+        range_err: list[np.ndarray] = []
         rig = StereoRig(width_px=w, height_px=h)
         renderer = StereoRenderer(
             scene.world,
@@ -210,8 +210,6 @@ def run(frames: int, seed: int, figure: Path | None) -> dict:
             grid.update(result.points_map_m)
             times.append((time.perf_counter() - t0) * 1e3)
             cpu.append((time.process_time() - c0) * 1e3)
-            if label != "vga":
-                continue
             depth = frame.depth.pixels
             rng = result.range_m
             near7 = np.isfinite(depth) & (np.abs(depth - 7.0) <= 0.25) & np.isfinite(rng)
@@ -227,26 +225,31 @@ def run(frames: int, seed: int, figure: Path | None) -> dict:
             flat = vis & (obst_t <= 0.05) & np.isfinite(slope_t)
             slope_err.append(np.degrees(grid.slope_rad[flat] - slope_t[flat]))
             n_imp = int((grid.impassable & (grid.certainty > 0)).sum())
-            if figure is not None and n_imp > best[0]:
+            if figure is not None and label == "vga" and n_imp > best[0]:
                 best = (n_imp, (frame.left.pixels, result, grid, pipeline, T))
         out[f"cycle_ms_{label}"] = statistics.median(times)
         out[f"cycle_cpu_ms_{label}"] = statistics.median(cpu)
+        se, re = np.concatenate(slope_err), np.concatenate(range_err)
+        suffix = "" if label == "vga" else f"_{label}"  # the issue's keys are 640 x 480's
+        out.update(
+            {
+                f"recall_impassable{suffix}": counts["imp_hit"] / counts["imp"]
+                if counts["imp"]
+                else None,
+                f"false_impassable{suffix}": counts["pas_false"] / counts["pas"]
+                if counts["pas"]
+                else None,
+                f"slope_rmse_deg{suffix}": float(np.sqrt(np.mean(se**2))) if se.size else None,
+                f"range_error_7m_m{suffix}": float(np.sqrt(np.mean(re**2))) if re.size else None,
+                f"impassable_patches{suffix}": counts["imp"],
+                f"passable_patches{suffix}": counts["pas"],
+                f"slope_patches{suffix}": int(se.size),
+                f"range_pixels_7m{suffix}": int(re.size),
+            }
+        )
     if figure is not None and best[1] is not None:
         write_figure(figure, *best[1])
-    se = np.concatenate(slope_err)
-    re = np.concatenate(range_err)
-    out.update(
-        recall_impassable=counts["imp_hit"] / counts["imp"] if counts["imp"] else None,
-        false_impassable=counts["pas_false"] / counts["pas"] if counts["pas"] else None,
-        slope_rmse_deg=float(np.sqrt(np.mean(se**2))) if se.size else None,
-        range_error_7m_m=float(np.sqrt(np.mean(re**2))) if re.size else None,
-        impassable_patches=counts["imp"],
-        passable_patches=counts["pas"],
-        slope_patches=int(se.size),
-        range_pixels_7m=int(re.size),
-        frames=frames,
-        load_average_1min=os.getloadavg()[0],
-    )
+    out.update(frames=frames, load_average_1min=os.getloadavg()[0])
     return out
 
 
@@ -332,6 +335,10 @@ def main() -> None:
         ("false_impassable", "<= 0.05"),
         ("slope_rmse_deg", "<= 1.5"),
         ("range_error_7m_m", "report (paper ~0.15)"),
+        ("recall_impassable_qvga", ">= 0.99 (320 x 240)"),
+        ("false_impassable_qvga", "<= 0.05 (320 x 240)"),
+        ("slope_rmse_deg_qvga", "<= 1.5 (320 x 240)"),
+        ("range_error_7m_m_qvga", "report (320 x 240)"),
     ]
     print(
         out["scene"],

@@ -27,7 +27,7 @@ class ClosedLoopResult:
     heading_errors_deg: FloatArray  # per driving tick, for histograms
     cycle_compute_ms: FloatArray  # navigation_cycle's own work per cycle
     cycle_with_map_ms: FloatArray  # plus traversability update and paste
-    stereo_ms: FloatArray  # render + stereo matching per cycle (excluded from the above)
+    stereo_ms: FloatArray  # waiting for the rendered pair + stereo matching, per frame mapped
     pose_error_m: FloatArray  # |estimated - true| base_link xy at each cycle
     path_xy_m: FloatArray  # true base_link per tick
     setup_s: float
