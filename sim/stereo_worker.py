@@ -81,8 +81,9 @@ def _serve(
 
 class StereoWorker:
     """`WorldStereo` in a worker process: `submit` a frame, `result` its records later
-    (in submission order). Start it early (it imports the renderer, ~1-2 s, while the
-    caller builds its world) and `attach` the world before the first frame."""
+    (in submission order); `occluded` casts shadow rays against its scene at once.
+    Start it early (it imports the renderer, ~1-2 s, while the caller builds its world)
+    and `attach` the world before the first frame."""
 
     def __init__(
         self,
@@ -176,10 +177,6 @@ class StereoWorker:
         if reply[0] == ERROR:
             raise StereoWorkerError(f"the stereo worker failed:\n{reply[1]}")
         return reply
-
-    @property
-    def pending(self) -> int:
-        return self._pending
 
     def result(self) -> Records:
         """The records of the oldest request not yet returned (blocks until rendered);

@@ -456,30 +456,24 @@ class ClosedLoop:
         navigation cycle: the stereo mapper's valid fraction now (a parked rover
         waiting for imagery to return, section 2.8). None before the first pose. A frame
         still rendering is mapped first."""
-        T_cam = self._estimated_T_map_camera()
-        if T_cam is None:
+        T_map_base = self.estimated_T_map_base()
+        if T_map_base is None or self.joint is None:
             return self.stereo_valid_fraction
-        self._submit_frame(T_cam)
+        self._submit_frame(T_map_base, self.joint)
         while self.frame_poses:
             frame, points = self._perceive()
             self.trav.update(points)
             self._record_map(frame, self.world.t_ns)
         return self.stereo_valid_fraction
 
-    def _estimated_T_map_camera(self) -> FloatArray | None:
-        """The left camera in map through the fused pose and the measured axle angles
-        (None before the first pose)."""
-        T_map_base = self.estimated_T_map_base()
-        if T_map_base is None or self.joint is None:
-            return None
+    def _submit_frame(self, T_map_base: FloatArray, joint: JointStates) -> None:
+        """Ask the worker for the pair at the present true pose, and keep the left
+        camera's pose estimated now (fused base_link, measured axle yaw and roll, the
+        mast's extrinsics) for mapping it."""
         half = self.geom.axle_separation_m / 2
-        axle = T_base_front_axle(half, self.joint.positions[4], self.joint.positions[5])
-        return np.asarray(T_map_base @ axle @ self.T_axle_left)
-
-    def _submit_frame(self, T_map_camera: FloatArray) -> None:
-        """Ask the worker for the pair at the present true pose."""
+        axle = T_base_front_axle(half, joint.positions[4], joint.positions[5])
         self.camera.submit(self.world.t_ns, self.sun_enu)
-        self.frame_poses.append(T_map_camera)
+        self.frame_poses.append(np.asarray(T_map_base @ axle @ self.T_axle_left))
 
     def _perceive(self) -> tuple[Records, FloatArray]:
         """The oldest frame in flight (waited for) through stereo, with the camera pose
@@ -561,9 +555,7 @@ class ClosedLoop:
         if math.hypot(self.goal_xy_m[0] - x, self.goal_xy_m[1] - y) <= self.cfg.goal_radius_m:
             self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
             return True
-        T_cam = self._estimated_T_map_camera()
-        assert T_cam is not None  # the pose and joints are known (above)
-        self._submit_frame(T_cam)
+        self._submit_frame(T_map_base, self.joint)
         if len(self.frame_poses) == 1:  # a drive's first frame: nothing seen yet
             if self.command.speed_mps != 0.0:
                 self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
