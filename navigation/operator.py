@@ -11,14 +11,19 @@ A line without `t_ns` takes the mission time at which it is read.
 from __future__ import annotations
 
 import json
+import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 from sunsync.datasets.errors import OperatorCommandError
 from sunsync.datasets.injection import OperatorStep
 from sunsync.datasets.records import AutonomyMode, OperatorCommand
+from sunsync.datasets.rover import RoverGeometry
+from sunsync.navigation.autonomy import SlidingAutonomy
 
 NS_PER_S = 1_000_000_000
+AXLE_YAW_INDEX = 4  # /joint_states: four wheels, then axle yaw and roll
 
 
 class ScriptedOperator:
@@ -93,3 +98,98 @@ class JsonLinesChannel:
 
     def close(self) -> None:
         self._file.close()
+
+
+@dataclass(frozen=True)
+class FieldOperatorConfig:
+    """The field operator's habits (all assumed; the paper gives none of them)."""
+
+    # from a fault to the first command: telemetry arrives at 1 Hz (section 3.3) and the
+    # operator looks at the imagery before acting
+    response_s: float = 30.0
+    retry_s: float = 30.0  # a refused promotion is asked for again after this
+    # the axle is turned on the spot by the front wheels turning opposite ways at this
+    # rim speed (the rear wheels held): 0.1 m/s turns it ~7 deg/s on the 1.6 m track
+    recentre_rim_mps: float = 0.1
+    centred_rad: float = math.radians(5.0)  # close enough to straight to drive on
+    recentre_timeout_s: float = 30.0  # no further than this: the axle is jammed
+
+
+class FieldOperator:
+    """The scripted operator at physics fidelity, standing in for the paper's operations
+    team: it answers every fault that waits for an operator (Recovery.OPERATOR).
+
+    After `response_s` it asks for autonomous mode again (the fault check refuses while
+    the fault is active; it asks again every `retry_s`). For `axle_limit` it first
+    does what section 3.3's team did by hand, from the console instead: in monitored
+    teleoperation (section 2.7.1: setting individual wheel speeds, "occasionally
+    necessary ... in situations of recovering from a specific fault") it turns the
+    front wheels opposite ways, the rear wheels held, which swings the free axle about
+    its pivot back to straight, watching the axle yaw in `/joint_states`, and stops the
+    wheels inside `centred_rad`. An axle that does not come back in
+    `recentre_timeout_s` is jammed: the operator stops the wheels and leaves it
+    (nothing more is scripted)."""
+
+    def __init__(self, geometry: RoverGeometry, config: FieldOperatorConfig | None = None) -> None:
+        self.cfg = FieldOperatorConfig() if config is None else config
+        self.geometry = geometry
+        self._since_ns: int | None = None  # when the rover was first seen waiting
+        self._next_ns: int | None = None  # when the operator acts next
+        self._recentring_since_ns: int | None = None
+        self._axle_rad = math.nan  # the latest measured axle yaw
+        self.jammed = False
+        self.recentrings = 0
+
+    def next_ns(self) -> int | None:
+        """When the operator acts next (a parked world step should end there)."""
+        return self._next_ns
+
+    def poll(
+        self, t_ns: int, records: list[tuple[str, object]], autonomy: SlidingAutonomy
+    ) -> list[OperatorCommand]:
+        """Commands for what the console shows at t_ns: the records of the batch, and
+        the mode and faults of `autonomy`."""
+        joints = [r for topic, r in records if topic == "/joint_states"]
+        if joints:
+            self._axle_rad = float(joints[-1].positions[AXLE_YAW_INDEX])  # type: ignore[attr-defined]
+        if self._recentring_since_ns is not None:
+            return self._recentre(t_ns)
+        if not autonomy.latched or autonomy.mode is AutonomyMode.AUTONOMOUS:
+            self._since_ns = self._next_ns = None
+            return []
+        if self._since_ns is None:
+            self._since_ns = t_ns
+            self._next_ns = t_ns + round(self.cfg.response_s * NS_PER_S)
+        if self._next_ns is None or t_ns < self._next_ns:
+            return []
+        if self.jammed:  # the operator has given up; nothing more is scripted
+            self._next_ns = None
+            return []
+        if "axle_limit" in autonomy.latched and self._off_centre():
+            self._recentring_since_ns = t_ns
+            self._next_ns = None
+            self.recentrings += 1
+            return [OperatorCommand(t_ns, wheel_speeds_radps=self._turning_radps())]
+        self._next_ns = t_ns + round(self.cfg.retry_s * NS_PER_S)
+        return [OperatorCommand(t_ns, requested_mode=AutonomyMode.AUTONOMOUS)]
+
+    def _off_centre(self) -> bool:
+        return not abs(self._axle_rad) <= self.cfg.centred_rad  # NaN: not seen, try
+
+    def _turning_radps(self) -> tuple[float, float, float, float]:
+        """Front left forward and front right back turns the axle clockwise (toward
+        straight from a left turn, positive yaw), and the other way round."""
+        w = self.cfg.recentre_rim_mps / self.geometry.wheel_radius_m
+        s = 1.0 if self._axle_rad > 0 else -1.0
+        return (s * w, -s * w, 0.0, 0.0)
+
+    def _recentre(self, t_ns: int) -> list[OperatorCommand]:
+        assert self._recentring_since_ns is not None
+        timed_out = t_ns - self._recentring_since_ns >= self.cfg.recentre_timeout_s * NS_PER_S
+        if self._off_centre() and not timed_out:
+            return []
+        self.jammed = timed_out and self._off_centre()
+        self._recentring_since_ns = None
+        self._next_ns = t_ns + round(self.cfg.retry_s * NS_PER_S)
+        # the limit switch clears once off the stop; the promotion follows at the retry
+        return [OperatorCommand(t_ns, wheel_speeds_radps=(0.0, 0.0, 0.0, 0.0))]

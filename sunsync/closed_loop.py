@@ -437,6 +437,21 @@ class ClosedLoop:
         self._previous = self._publish(states, self._previous)
         return last, self.take_outbox()
 
+    def teleop(self, wheel_radps: FloatArray, dt_s: float) -> tuple[list[WorldState], Records]:
+        """Monitored teleoperation for `dt_s`: the wheels at the operator's speeds (FL FR
+        RL RR, rad/s) at the controller's rate, no navigation cycle and no bumper (its
+        warnings are the operator's to heed, section 2.7.1). The sensors publish as
+        while driving. Returns the true states and the records."""
+        if self.command.speed_mps != 0.0:
+            self._set_command(CmdArc(self.world.t_ns, "base_link", 0.0, 0.0))
+        tick_s = 1.0 / self.controller.rate_hz
+        states: list[WorldState] = []
+        for _ in range(max(round(dt_s / tick_s), 1)):
+            self.world.set_wheel_speeds(wheel_radps)
+            states += self.world.step(tick_s)
+        self._previous = self._publish(states, self._previous)
+        return states, self.take_outbox()
+
     def _held_state(self) -> WorldState:
         """The rover at rest where it stands: the true pose and joints, no motion."""
         s = self._previous if self._previous is not None else self.world.state()

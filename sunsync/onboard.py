@@ -2,7 +2,10 @@
 monitor, replanning and fault injection run"): each batch of world records goes
 through the pose tracker, the mission executive, the health monitor, sliding
 autonomy and the operator, in that order, and comes back as the records the robot
-publishes, a possible new plan, and whether the rover may drive.
+publishes, a possible new plan, and whether the rover may drive. At physics fidelity a
+field operator (`navigation.operator.FieldOperator`) also answers the faults that wait
+for one, and the wheel speeds it sets in monitored teleoperation are
+`teleop_wheels_radps` for the world to apply.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ from sunsync.navigation.health import (
     diagnostics_record,
     fault_rules,
 )
-from sunsync.navigation.operator import JsonLinesChannel, ScriptedOperator
+from sunsync.navigation.operator import FieldOperator, JsonLinesChannel, ScriptedOperator
 from sunsync.outputs import iso_utc
 from sunsync.plan_run import PlanningContext
 from sunsync.planning.plan import Plan
@@ -80,6 +83,7 @@ class Onboard:
         timeline: Timeline,
         operator_channel: Path | None = None,
         config: ExecutiveConfig | None = None,
+        field_operator: FieldOperator | None = None,
     ) -> None:
         start = plan.start_ns
         config = config or ExecutiveConfig()
@@ -95,6 +99,8 @@ class Onboard:
         self.executive = MissionExecutive(plan, replanner, config)
         self.operator = ScriptedOperator(timeline.operator, start)
         self.channel = JsonLinesChannel(operator_channel) if operator_channel else None
+        self.field = field_operator
+        self._wheels_radps: tuple[float, float, float, float] | None = None
         self.pose = PoseTracker()
         self.events: list[FaultEvent] = []
         self.refusals: list[Refusal] = []
@@ -108,10 +114,19 @@ class Onboard:
         `default_s`; never past the next scripted operator command."""
         fine = injecting or any(r.stop for r in self.monitor.active_faults())
         step = CYCLE_S if fine else default_s
-        due = self.operator.next_ns()
-        if due is not None and due > t_ns:
-            step = min(step, (due - t_ns) / 1e9)
+        for due in (self.operator.next_ns(), self.field.next_ns() if self.field else None):
+            if due is not None and due > t_ns:
+                step = min(step, (due - t_ns) / 1e9)
         return step
+
+    @property
+    def teleop_wheels_radps(self) -> tuple[float, float, float, float] | None:
+        """The operator's wheel speeds (FL FR RL RR) while in monitored teleoperation
+        and not all zero; else None (the rover is the navigator's, or stands)."""
+        w = self._wheels_radps
+        if self.autonomy.mode is not AutonomyMode.MONITORED_TELEOP or w is None or not any(w):
+            return None
+        return w
 
     def _may_replan(self) -> bool:
         """Free to drive but for the executive's own goal_unreachable stop."""
@@ -176,9 +191,13 @@ class Onboard:
         commands = self.operator.poll(t_ns)
         if self.channel is not None:
             commands += self.channel.poll(t_ns)
+        if self.field is not None:
+            commands += self.field.poll(t_ns, records, self.autonomy)
         for c in commands:
             self.commands.append(c)
             out.append(("/operator/command", c))
+            if c.wheel_speeds_radps is not None:
+                self._wheels_radps = c.wheel_speeds_radps
             if c.requested_mode is None:
                 continue
             res = self.autonomy.request(c.t_ns, c.requested_mode)
@@ -186,6 +205,8 @@ class Onboard:
                 out.append(("/autonomy/mode", res.record()))
             elif isinstance(res, Refusal):
                 self.refusals.append(res)
+        if self.autonomy.mode is not AutonomyMode.MONITORED_TELEOP:
+            self._wheels_radps = None  # wheel speeds set by hand end with the mode
         return OnboardOutput(out, new_plan)
 
     def fault_episodes(self) -> list[dict[str, Any]]:

@@ -16,6 +16,13 @@ HOLD_PHYSICS_S stopped by a fault or a mode. An early arrival waits until the pl
 leaves the node. A node not reached in MAX_LEG_TRIES legs in a row ends the mission
 as stuck, where the paper's rover would call its operator.
 
+The faults that wait for an operator are answered by the field operator
+(`navigation.operator.FieldOperator`, the paper's operations team): it asks for
+autonomous mode again after its response time and, for the axle limit switch, first
+swings the axle back in monitored teleoperation. The wheel speeds it sets are applied
+in the world (`ClosedLoop.teleop`), one navigation cycle's time per step, until it
+stops them.
+
 The world publishes what the kinematic world does, from its own truth: the sensors
 (`sim.physics_sensors`, through the closed loop), the power buses and telemetry
 (`sim.power_truth`: the Sun and flux from the ephemeris at mission time, panel
@@ -66,6 +73,7 @@ from sunsync.localization.fusion import FusedTrajectory
 from sunsync.localization.metrics import ate_rmse_m
 from sunsync.mission_data import MissionData
 from sunsync.navigation.executive import Replanner
+from sunsync.navigation.operator import FieldOperator
 from sunsync.onboard import Onboard
 from sunsync.physics_status import status_records, whole_second_samples
 from sunsync.plan_run import PlanningContext
@@ -261,6 +269,9 @@ class PhysicsMission:
             if limits.max_legs is not None and len(legs) >= limits.max_legs:
                 outcome = "slice"
                 break
+            if self.onboard.teleop_wheels_radps is not None:
+                self._teleop(until_ns)
+                continue
             if self.timeline.held_at(self.mission_s()) or not self.onboard.autonomy.motion_allowed:
                 self._park(until_ns, until_ns)
                 continue
@@ -331,6 +342,8 @@ class PhysicsMission:
             return self._end("delay")
         if self.stop_ns is not None and s.t_ns >= self.stop_ns:
             return self._end("time_limit")
+        if self.onboard.teleop_wheels_radps is not None:
+            return self._end("teleop")
         if self.onboard.autonomy.motion_allowed:
             self.held_since_ns = None
             return LegControl.DRIVE
@@ -407,7 +420,7 @@ class PhysicsMission:
             self._release_heap(held.t_ns)
             self._set_sun(held.t_ns)
             self._progress()
-            if self.new_plan:
+            if self.new_plan or self.onboard.teleop_wheels_radps is not None:
                 break
             free = self.onboard.autonomy.motion_allowed and not self.timeline.held_at(
                 self.mission_s()
@@ -417,6 +430,25 @@ class PhysicsMission:
         self.held_since_ns = None
         self.profile.park_wall_s += time.perf_counter() - wall0
         self.profile.park_mission_s += (self.loop.world.t_ns - t0) / NS_PER_S
+
+    def _teleop(self, stop_ns: int) -> None:
+        """The operator's wheel speeds in the world, one navigation cycle's time per
+        step, until the operator stops them (or the mission's end)."""
+        self.bag.driving = True
+        wall0, t0 = time.perf_counter(), self.loop.world.t_ns
+        while self.loop.world.t_ns < stop_ns:
+            wheels = self.onboard.teleop_wheels_radps
+            if wheels is None:
+                break
+            states, records = self.loop.teleop(np.array(wheels), 1.0 / self.loop.cfg.cycle_hz)
+            self._step_world_records(states, records)
+            self._log_estimate(states[-1])
+            self._release_heap(states[-1].t_ns)
+            self._set_sun(states[-1].t_ns)
+            self._progress()
+        self.loop.world.set_wheel_speeds(np.zeros(4))
+        self.profile.drive_wall_s += time.perf_counter() - wall0
+        self.profile.drive_mission_s += (self.loop.world.t_ns - t0) / NS_PER_S
 
     def _flush(self) -> None:
         """The last records the closed loop published, through the robot."""
@@ -588,7 +620,13 @@ def run_physics_mission(
     sc, ctx, plan = inputs.scenario, inputs.ctx, inputs.plan
     sun = SunTable.build(Ephemeris(), sc.site, plan.start_ns, inputs.until_ns)
     onboard = Onboard(
-        sc, plan, inputs.replanner, ctx.frame, inputs.timeline, inputs.operator_channel
+        sc,
+        plan,
+        inputs.replanner,
+        ctx.frame,
+        inputs.timeline,
+        inputs.operator_channel,
+        field_operator=FieldOperator(sc.rover.geometry),
     )
     with BagWriter(bag_path, Storage.MCAP, inputs.record) as bag:
         bag.write("/plan", plan.path_record())

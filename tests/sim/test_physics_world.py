@@ -12,7 +12,11 @@ import rasterio
 from scipy.spatial.transform import Rotation
 from sunsync.datasets.bags import BagWriter, read_records
 from sunsync.datasets.bags.contract import TOPICS
+from sunsync.datasets.records import JointStates
 from sunsync.datasets.scenarios import load_scenario
+from sunsync.navigation.autonomy import SlidingAutonomy
+from sunsync.navigation.health import FaultEvent, fault_rules
+from sunsync.navigation.operator import FieldOperator
 from sunsync.sim.hyperion import LASER_MOUNT_M
 from sunsync.sim.physics_world import PhysicsWorld
 from sunsync.sim.tiles import TileSpec, tile_ground
@@ -117,6 +121,48 @@ def test_body_contact_with_terrain_is_a_collision() -> None:
         assert w.collision_count >= 1 and contacts
         assert {c.body_a for c in contacts} & {"base_link", "front_axle"}
         assert all(c.body_b == "terrain" for c in contacts)
+
+
+def test_the_field_operators_wheel_turn_brings_the_axle_off_its_stop() -> None:
+    """Section 3.3's axle on its limit switch, swung back by the front wheels turning
+    opposite ways (navigation.operator.FieldOperator), without driving the rover."""
+    sc = load_scenario("devon-2001")
+    with PhysicsWorld(sc, 4, tiles=TileSpec(tile_size_m=12.0)) as w:
+        pb.resetJointState(
+            w.rover.body_id, w.rover.axle_yaw_joint, np.radians(45.0), physicsClientId=w.client
+        )
+        w.set_wheel_speeds(np.zeros(4))
+        w.step(0.2)
+        s0 = w.state()
+        assert s0.limit_switch  # on the stop
+        operator = FieldOperator(sc.rover.geometry)
+        autonomy = SlidingAutonomy(0)
+        rule = next(r for r in fault_rules(100.0, 0.35, 900.0, 35.0) if r.fault == "axle_limit")
+        autonomy.on_fault(FaultEvent(s0.t_ns, rule, True))
+        seen = [("/joint_states", _axle_joints(s0.axle_yaw_rad))]
+        operator.poll(s0.t_ns, seen, autonomy)
+        due = operator.next_ns()
+        assert due is not None
+        (turn,) = operator.poll(due, seen, autonomy)
+        assert turn.wheel_speeds_radps is not None
+        w.set_wheel_speeds(np.array(turn.wheel_speeds_radps))
+        turned_s = 0.0
+        while abs(w.state().axle_yaw_rad) > operator.cfg.centred_rad:
+            w.step(0.04)
+            turned_s += 0.04
+            assert turned_s < operator.cfg.recentre_timeout_s
+        s = w.state()
+        assert not s.limit_switch
+        # ~40 deg at the 0.1 m/s rim speed: ~6 s (7 deg/s on the 1.6 m track, plus slip)
+        assert turned_s < 10.0
+        # the axle turns about its pivot: the body stays put (5 cm, 2 deg: tyre scrub)
+        assert np.hypot(*(s.position_m[:2] - s0.position_m[:2])) < 0.05
+        assert abs(np.degrees(s.rpy_rad[2] - s0.rpy_rad[2])) < 2.0
+        assert w.collision_count == 0
+
+
+def _axle_joints(axle_rad: float) -> JointStates:
+    return JointStates(0, (), (0.0, 0.0, 0.0, 0.0, axle_rad, 0.0), (), ())
 
 
 def _drive_bag(path: Path) -> list[tuple[str, int, object]]:
