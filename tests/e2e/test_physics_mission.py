@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pybullet as pb
 import pytest
 from sunsync.datasets.bags.io import read_records
 from sunsync.datasets.injection import Delay, Timeline
@@ -24,6 +25,8 @@ from sunsync.datasets.records import (
     PowerTelemetry,
 )
 
+from sunsync import physics_mission
+from sunsync.closed_loop import ClosedLoop
 from sunsync.mission import Fidelity, run_mission
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -121,3 +124,36 @@ def test_a_delay_parks_the_rover_without_physics(tmp_path: Path) -> None:
     # parked time runs far faster than driving (issue 4: >= 1000x; here with the
     # sensors' records still published and the robot's processes running)
     assert s.summary["physics_profile"]["park_realtime_factor"] > 100.0
+
+
+class _AxleOnItsStop(ClosedLoop):
+    """The closed loop with the passive axle swung onto its left stop at the start
+    (section 3.3's tripped limit switch, without waiting for a wheel to stall)."""
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        w = self.world
+        pb.resetJointState(
+            w.rover.body_id, w.rover.axle_yaw_joint, np.radians(45.0), physicsClientId=w.client
+        )
+
+
+def test_a_tripped_axle_is_swung_back_by_the_field_operator_and_the_leg_driven(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(physics_mission, "ClosedLoop", _AxleOnItsStop)
+    s = run_mission("devon-2001", tmp_path / "out", Fidelity.PHYSICS, max_legs=2).summary
+    (trip,) = [f for f in s["faults"] if f["fault"] == "axle_limit"]
+    assert trip["end_utc"] is not None  # the switch opened again
+    modes = [(m["mode"], m["reason"]) for m in s["mode_changes"]]
+    assert modes[:3] == [
+        ("autonomous", "start"),
+        ("monitored_teleop", "axle_limit"),
+        ("autonomous", "operator"),
+    ]
+    # the wheel turn, its stop, then the promotion: nothing refused
+    assert s["operator_commands"] == 3 and s["operator_refusals"] == 0
+    assert s["legs"][-1]["reached"], s["legs"]
+    assert s["collisions"] == 0
+    # turning the axle on the spot is not driving: the driven time stays autonomous
+    assert s["autonomy_fraction"]["autonomous"] > 0.99
