@@ -15,10 +15,13 @@
    cost-to-goal of the arc's end alone the rover took short arcs that ended facing a
    wall it could not turn away from on its 2.5 m minimum radius, and circled. One
    more arc prices the turn that the end heading still needs.
-   A change of curvature from the command being executed costs `switch_cost` per
-   1/m (assumed hysteresis: with an obstacle straight ahead the two ways round cost
-   about the same, and without it the choice flipped each cycle, so that the rover
-   weaved into the obstacle);
+   A change of side (left to right or back) from the command being executed costs
+   `switch_cost` per 1/m of curvature change (assumed hysteresis: with an obstacle
+   straight ahead the two ways round cost about the same, and without it the choice
+   flipped each cycle, so that the rover weaved into the obstacle). Changes on one
+   side, or to or from straight, are free: charged too, they held a slight curve
+   until the heading was ~13 deg off before straightening paid, and the rover
+   weaved on open ground;
 8. its radius, speed and duration to the controller, as a `CmdArc` (v, v / R);
 9. repeat: the caller calls again.
 
@@ -123,7 +126,8 @@ def navigation_cycle(
     switch = np.zeros(len(arcs))
     if current is not None and current.speed_mps > 0:
         k_now = current.yaw_rate_radps / current.speed_mps
-        switch = switch_cost * np.abs(arcs.curvature_1pm - k_now)
+        opposite = arcs.curvature_1pm * k_now < 0.0
+        switch = np.where(opposite, switch_cost * np.abs(arcs.curvature_1pm - k_now), 0.0)
     totals = total_costs(cost, to_goal) + switch
     via = np.full(len(arcs), np.inf)
     if lookahead_m > 0:
@@ -151,13 +155,55 @@ def continuations(lookahead_m: float) -> ArcSet:
 def _costs_to_goal(
     local: LocalMap, dstar: DStarLite, ends: FloatArray, cost: FloatArray
 ) -> FloatArray:
-    """D*'s cost-to-goal from each end pose (..., 3) whose arc is free and on the map."""
-    r, c, inside = local.cells(ends[..., :2])
+    """D*'s cost-to-goal at each end pose (..., 3) whose arc is free and on the map,
+    interpolated between cell centres (`interpolated_cost_to_goal`)."""
+    _, _, inside = local.cells(ends[..., :2])
     out = np.full(cost.shape, np.inf)
     ok = inside & np.isfinite(cost)
     if np.any(ok):
-        out[ok] = dstar.costs_to_goal(r[ok], c[ok])
+        xy = ends[ok][:, :2]
+        out[ok] = interpolated_cost_to_goal(local, dstar, xy) + _metrication(local, dstar, xy)
     return out
+
+
+def _metrication(local: LocalMap, dstar: DStarLite, xy_m: FloatArray) -> FloatArray:
+    """c_min x (straight-line - octile distance) from points to the goal cell's centre:
+    added to D*'s 8-connected cost-to-goal it makes open ground's cost Euclidean.
+    Assumed rule: the octile cost of open ground prices a metre off the goal's row,
+    column or diagonal at sqrt(2) - 1 metres, so arcs heading up to atan(0.41) = 22 deg
+    toward those lines scored best and the rover steered off the bearing to the goal
+    (9.6 deg mean heading error on obstacle-free courses)."""
+    gr, gc = dstar.goal
+    d = np.abs(
+        xy_m - (np.array([gc + 0.5, gr + 0.5]) * local.cell_m + np.asarray(local.origin_xy_m))
+    )
+    lo, hi = d.min(axis=1), d.max(axis=1)
+    octile = hi + (math.sqrt(2.0) - 1.0) * lo
+    return np.asarray(dstar.c_min * (np.hypot(d[:, 0], d[:, 1]) - octile), dtype=np.float64)
+
+
+def interpolated_cost_to_goal(local: LocalMap, dstar: DStarLite, xy_m: FloatArray) -> FloatArray:
+    """D*'s cost-to-goal at points (N, 2), bilinear between the four nearest cell
+    centres; a neighbour that cannot reach the goal (inf) drops out and the others'
+    weights are renormalised. Assumed rule: a cell's value taken at whatever point of
+    the cell an arc ends quantises it by up to a cell (0.25 m of cost), more than
+    near-straight 1.5 m arcs differ by, so their choice was quantisation noise and the
+    rover weaved."""
+    rows, cols = local.cost.shape
+    u = (xy_m[:, 0] - local.origin_xy_m[0]) / local.cell_m - 0.5
+    v = (xy_m[:, 1] - local.origin_xy_m[1]) / local.cell_m - 0.5
+    c0, r0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    fu, fv = u - c0, v - r0
+    r = np.clip(np.stack([r0, r0, r0 + 1, r0 + 1], axis=1), 0, rows - 1)
+    c = np.clip(np.stack([c0, c0 + 1, c0, c0 + 1], axis=1), 0, cols - 1)
+    w = np.stack([(1 - fu) * (1 - fv), fu * (1 - fv), (1 - fu) * fv, fu * fv], axis=1)
+    g = dstar.costs_to_goal(r.ravel(), c.ravel()).reshape(r.shape)
+    finite = np.isfinite(g)
+    w = np.where(finite, w, 0.0)
+    total = w.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = (w * np.where(finite, g, 0.0)).sum(axis=1) / total
+    return np.where(total > 0, out, np.inf)
 
 
 def _best_continuation(

@@ -213,11 +213,17 @@ class TraversabilityMap:
         return out
 
     def cost_and_certainty(self) -> tuple[FloatArray, FloatArray]:
-        """For the navigator: cost = min_cost + k * traversability (>= min_cost), inf
-        where impassable; unseen cells cost min_cost (optimistic), certainty 0."""
+        """For the navigator: inf where impassable; easy terrain (Fig. 12, below
+        `moderate_above`) costs min_cost, as unseen terrain does (optimistic, certainty
+        0); moderate terrain from min_cost up to min_cost + k at traversability 1.
+        Easy terrain is not priced by its traversability: with cost min_cost + k t, the
+        seen open ground ahead (median t 0.33 on an obstacle-free course) cost 2.3
+        against unseen ground's 1.0, so D* led the rover toward the unseen sides of its
+        view cone and it weaved (9.6-9.9 deg mean heading error with no obstacle)."""
         p = self.params
         t = self.traversability
-        cost = np.where(t >= 1.0, np.inf, p.min_cost + p.cost_per_traversability * t)
+        above = np.clip((t - p.moderate_above) / (1.0 - p.moderate_above), 0.0, 1.0)
+        cost = np.where(t >= 1.0, np.inf, p.min_cost + p.cost_per_traversability * above)
         return cost, self.certainty.copy()
 
     def cell_centres_xy_m(self) -> tuple[FloatArray, FloatArray]:

@@ -14,6 +14,7 @@ from sunsync.navigation.cycle import (
     SWITCH_COST,
     Pose2D,
     continuations,
+    interpolated_cost_to_goal,
     leaves_way_on,
     navigation_cycle,
     reverse_for_way_on,
@@ -148,15 +149,61 @@ def test_score_through_the_best_continuation_matches_a_slow_reference() -> None:
         best = math.inf
         for k2, l2 in zip(fan.curvature_1pm, fan.length_m, strict=True):
             c2, end2 = arc_costs(local, *end[0], ArcSet(np.array([k2]), np.array([l2])), foot)
-            r, c, inside = local.cells(end2[0, :2])
+            _, _, inside = local.cells(end2[0, :2])
             if np.isfinite(c2[0]) and inside:
-                best = min(best, c2[0] + dstar.costs_to_goal(np.array([r]), np.array([c]))[0])
+                to_goal = _slow_interpolated(local, dstar, end2[0, :2])
+                best = min(best, c2[0] + to_goal + _slow_metrication(dstar, end2[0, :2]))
         want = cost[0] + best
         if math.isinf(want):
             assert math.isinf(res.via_way_on[i])
         else:  # same sums in another order
             assert res.via_way_on[i] == pytest.approx(want, rel=1e-12)
     assert res.arc_index == int(np.argmin(res.via_way_on))
+
+
+def _slow_interpolated(local: LocalMap, dstar: DStarLite, xy: np.ndarray) -> float:
+    """Bilinear between the four nearest cell centres, one query each; unreachable
+    neighbours dropped and the other weights renormalised."""
+    rows, cols = local.cost.shape
+    u = (xy[0] - local.origin_xy_m[0]) / local.cell_m - 0.5
+    v = (xy[1] - local.origin_xy_m[1]) / local.cell_m - 0.5
+    c0, r0 = math.floor(u), math.floor(v)
+    num = den = 0.0
+    for dr in (0, 1):
+        for dc in (0, 1):
+            w = (u - c0 if dc else 1 - (u - c0)) * (v - r0 if dr else 1 - (v - r0))
+            r = min(max(r0 + dr, 0), rows - 1)
+            c = min(max(c0 + dc, 0), cols - 1)
+            g = dstar.cost_to_goal((r, c))
+            if math.isfinite(g):
+                num, den = num + w * g, den + w
+    return num / den if den > 0 else math.inf
+
+
+def _slow_metrication(dstar: DStarLite, xy: np.ndarray) -> float:
+    """c_min x (Euclidean - octile) metres from the point to the goal cell's centre."""
+    gx, gy = (dstar.goal[1] + 0.5) * CELL_M, (dstar.goal[0] + 0.5) * CELL_M
+    dx, dy = abs(xy[0] - gx), abs(xy[1] - gy)
+    return dstar.c_min * (math.hypot(dx, dy) - (max(dx, dy) + (math.sqrt(2) - 1) * min(dx, dy)))
+
+
+def test_interpolated_cost_to_goal_matches_cells_at_centres_and_a_slow_reference() -> None:
+    local = _wall_ahead()
+    start = Pose2D(0, 5.5, 20.0, 0.3)
+    dstar = _dstar_for(local, (30.0, 20.0), start)
+    rng = np.random.default_rng(7)
+    xy = rng.uniform(0.0, local.cost.shape[0] * CELL_M, size=(300, 2))
+    got = interpolated_cost_to_goal(local, dstar, xy)
+    want = np.array([_slow_interpolated(local, dstar, p) for p in xy])
+    assert np.array_equal(np.isinf(got), np.isinf(want))
+    np.testing.assert_allclose(got[np.isfinite(got)], want[np.isfinite(want)], rtol=1e-12)
+    assert np.isinf(got).any() and np.isfinite(got).any()  # the wall is in the sample
+    # at a cell centre the value is the cell's own
+    r, c = np.array([10, 40, 70]), np.array([12, 5, 60])
+    centres = np.column_stack([(c + 0.5) * CELL_M, (r + 0.5) * CELL_M])
+    np.testing.assert_allclose(
+        interpolated_cost_to_goal(local, dstar, centres), dstar.costs_to_goal(r, c), rtol=1e-12
+    )
 
 
 def test_switching_curvature_costs_and_holds_a_symmetric_choice() -> None:
@@ -175,8 +222,11 @@ def test_switching_curvature_costs_and_holds_a_symmetric_choice() -> None:
         res = navigation_cycle(start, local, dstar, arcs, FOOT, 0.3, current, latency_s=0.0)
         assert np.sign(arcs.curvature_1pm[res.arc_index]) == np.sign(k)
         free = navigation_cycle(start, local, dstar, arcs, FOOT, 0.3, current, 0.0, switch_cost=0)
-        change = np.abs(arcs.curvature_1pm - k)
+        # only a change of side is charged; on the same side or to straight it is free
+        opposite = arcs.curvature_1pm * k < 0
+        change = np.where(opposite, np.abs(arcs.curvature_1pm - k), 0.0)
         assert np.allclose(res.totals - free.totals, SWITCH_COST * change, rtol=0, atol=1e-9)
+        assert opposite.any() and (~opposite).any()
 
 
 def test_reverse_for_way_on_backs_out_just_far_enough() -> None:
@@ -203,3 +253,21 @@ def test_reverse_for_way_on_backs_out_just_far_enough() -> None:
     boxed[np.abs(xx - (pose.x_m - 1.4 - 1.0)) < 0.4] = np.inf
     walled = LocalMap(boxed, np.ones((n, n)), (0.0, 0.0), CELL_M)
     assert reverse_for_way_on(walled, pose, arcs, foot, max_m=6.0) is None
+
+
+@pytest.mark.parametrize("bearing_deg", [10.0, 30.0])
+def test_on_open_ground_facing_the_goal_off_the_grid_axes_the_rover_drives_straight(
+    bearing_deg: float,
+) -> None:
+    # the octile cost-to-goal alone favours arcs toward the goal's row, column or
+    # diagonal (it chose curvature 0.05 at 10 deg and -0.025 at 30 deg); with the
+    # Euclidean correction open ground has no preferred direction but the goal's
+    n = 100
+    local = LocalMap(np.ones((n, n)), np.ones((n, n)), (0.0, 0.0), CELL_M)
+    goal = (35.0, 10.0 + 30.0 * math.tan(math.radians(bearing_deg)))
+    start = Pose2D(0, 5.0, 10.0, math.radians(bearing_deg))
+    arcs = ArcSet.default()
+    res = navigation_cycle(
+        start, local, _dstar_for(local, goal, start), arcs, FOOT, 0.3, latency_s=0.0
+    )
+    assert arcs.curvature_1pm[res.arc_index] == 0.0

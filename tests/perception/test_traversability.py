@@ -163,3 +163,21 @@ def test_sigma_clipping_drops_floating_mismatches_but_keeps_steps() -> None:
     m.update(step)
     xx, yy = m.cell_centres_xy_m()
     assert m.impassable[(np.abs(xx) < 0.15) & (np.abs(yy) < 2.0)].all()
+
+
+def test_easy_terrain_costs_the_minimum_and_moderate_terrain_rises_to_k() -> None:
+    """Fig. 12's classes as costs: easy as cheap as unseen, moderate linear from the
+    minimum at `moderate_above` to min + k at 1, impassable inf; slope alone sets t."""
+    m = TraversabilityMap(P, (0.0, 0.0))
+    t = np.linspace(0.0, 1.2, m.shape[0] * m.shape[1]).reshape(m.shape)
+    m.slope_rad = t * P.max_slope_rad
+    m.roughness_m = np.zeros(m.shape)
+    m.step_m = np.zeros(m.shape)
+    m.certainty = np.ones(m.shape)
+    cost, _ = m.cost_and_certainty()
+    easy = t < P.moderate_above
+    assert easy.any() and (cost[easy] == P.min_cost).all()
+    mid = (t >= P.moderate_above) & (t < 1.0 - 1e-9)
+    want = P.min_cost + P.cost_per_traversability * (t - P.moderate_above) / (1 - P.moderate_above)
+    np.testing.assert_allclose(cost[mid], want[mid], rtol=1e-12)
+    assert np.isinf(cost[t >= 1.0 + 1e-9]).all()
