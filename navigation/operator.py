@@ -107,12 +107,15 @@ class FieldOperatorConfig:
     # from a fault to the first command: telemetry arrives at 1 Hz (section 3.3) and the
     # operator looks at the imagery before acting
     response_s: float = 30.0
-    retry_s: float = 30.0  # a refused promotion is asked for again after this
+    retry_s: float = 30.0  # the next look after a command (or a refused promotion)
     # the axle is turned on the spot by the front wheels turning opposite ways at this
     # rim speed (the rear wheels held): 0.1 m/s turns it ~7 deg/s on the 1.6 m track
     recentre_rim_mps: float = 0.1
     centred_rad: float = math.radians(5.0)  # close enough to straight to drive on
-    recentre_timeout_s: float = 30.0  # no further than this: the axle is jammed
+    # one turn lasts at most this long; a front wheel against a rock can hold the axle
+    # for a while (15 s in the 24-hour physics run) before it comes free
+    turn_timeout_s: float = 30.0
+    max_turns: int = 3  # turns per fault; after them the axle is jammed
 
 
 class FieldOperator:
@@ -125,20 +128,22 @@ class FieldOperator:
     teleoperation (section 2.7.1: setting individual wheel speeds, "occasionally
     necessary ... in situations of recovering from a specific fault") it turns the
     front wheels opposite ways, the rear wheels held, which swings the free axle about
-    its pivot back to straight, watching the axle yaw in `/joint_states`, and stops the
-    wheels inside `centred_rad`. An axle that does not come back in
-    `recentre_timeout_s` is jammed: the operator stops the wheels and leaves it
-    (nothing more is scripted)."""
+    its pivot back toward straight, watching the axle yaw in `/joint_states`, and stops
+    the wheels inside `centred_rad` or after `turn_timeout_s`. An axle still off
+    centre gets another turn, up to `max_turns`; after them it is jammed and the
+    operator leaves it (nothing more is scripted). Once the rover is autonomous again
+    the count starts afresh for the next fault."""
 
     def __init__(self, geometry: RoverGeometry, config: FieldOperatorConfig | None = None) -> None:
         self.cfg = FieldOperatorConfig() if config is None else config
         self.geometry = geometry
         self._since_ns: int | None = None  # when the rover was first seen waiting
         self._next_ns: int | None = None  # when the operator acts next
-        self._recentring_since_ns: int | None = None
+        self._turn_since_ns: int | None = None  # the wheels are turning the axle
+        self._turns = 0  # turns for the fault in hand
         self._axle_rad = math.nan  # the latest measured axle yaw
         self.jammed = False
-        self.recentrings = 0
+        self.turns_total = 0
 
     def next_ns(self) -> int | None:
         """When the operator acts next (a parked world step should end there)."""
@@ -152,23 +157,27 @@ class FieldOperator:
         joints = [r for topic, r in records if topic == "/joint_states"]
         if joints:
             self._axle_rad = float(joints[-1].positions[AXLE_YAW_INDEX])  # type: ignore[attr-defined]
-        if self._recentring_since_ns is not None:
-            return self._recentre(t_ns)
+        if self._turn_since_ns is not None:
+            return self._turning(t_ns)
         if not autonomy.latched or autonomy.mode is AutonomyMode.AUTONOMOUS:
             self._since_ns = self._next_ns = None
+            self._turns = 0
+            self.jammed = False
             return []
         if self._since_ns is None:
             self._since_ns = t_ns
             self._next_ns = t_ns + round(self.cfg.response_s * NS_PER_S)
         if self._next_ns is None or t_ns < self._next_ns:
             return []
-        if self.jammed:  # the operator has given up; nothing more is scripted
-            self._next_ns = None
-            return []
         if "axle_limit" in autonomy.latched and self._off_centre():
-            self._recentring_since_ns = t_ns
+            if self._turns >= self.cfg.max_turns:
+                self.jammed = True  # nothing more is scripted
+                self._next_ns = None
+                return []
+            self._turn_since_ns = t_ns
             self._next_ns = None
-            self.recentrings += 1
+            self._turns += 1
+            self.turns_total += 1
             return [OperatorCommand(t_ns, wheel_speeds_radps=self._turning_radps())]
         self._next_ns = t_ns + round(self.cfg.retry_s * NS_PER_S)
         return [OperatorCommand(t_ns, requested_mode=AutonomyMode.AUTONOMOUS)]
@@ -183,13 +192,13 @@ class FieldOperator:
         s = 1.0 if self._axle_rad > 0 else -1.0
         return (s * w, -s * w, 0.0, 0.0)
 
-    def _recentre(self, t_ns: int) -> list[OperatorCommand]:
-        assert self._recentring_since_ns is not None
-        timed_out = t_ns - self._recentring_since_ns >= self.cfg.recentre_timeout_s * NS_PER_S
+    def _turning(self, t_ns: int) -> list[OperatorCommand]:
+        """Stop the wheels once the axle is straight or the turn has lasted its time;
+        look again `retry_s` later (promote, or turn again)."""
+        assert self._turn_since_ns is not None
+        timed_out = t_ns - self._turn_since_ns >= self.cfg.turn_timeout_s * NS_PER_S
         if self._off_centre() and not timed_out:
             return []
-        self.jammed = timed_out and self._off_centre()
-        self._recentring_since_ns = None
+        self._turn_since_ns = None
         self._next_ns = t_ns + round(self.cfg.retry_s * NS_PER_S)
-        # the limit switch clears once off the stop; the promotion follows at the retry
         return [OperatorCommand(t_ns, wheel_speeds_radps=(0.0, 0.0, 0.0, 0.0))]

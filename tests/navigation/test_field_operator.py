@@ -56,7 +56,7 @@ def test_axle_on_its_left_stop_is_turned_back_then_autonomy_requested(
     auto.request(ask.t_ns, AutonomyMode.AUTONOMOUS)
     assert auto.motion_allowed
     assert operator.poll(round((t_ask + 1) * NS), _joints(t_ask + 1, 3.0), auto) == []
-    assert operator.recentrings == 1 and not operator.jammed
+    assert operator.turns_total == 1 and not operator.jammed
 
 
 def test_right_stop_turns_the_other_way(operator: FieldOperator) -> None:
@@ -67,19 +67,56 @@ def test_right_stop_turns_the_other_way(operator: FieldOperator) -> None:
     assert turn.wheel_speeds_radps[0] < 0 < turn.wheel_speeds_radps[1]  # type: ignore[index]
 
 
-def test_a_jammed_axle_is_left_after_the_timeout(operator: FieldOperator) -> None:
+def test_a_held_axle_gets_more_turns_then_is_left_and_the_count_resets(
+    operator: FieldOperator,
+) -> None:
+    auto = _tripped()
+    cfg = operator.cfg
+    operator.poll(10 * NS, _joints(10, 45.0), auto)
+    t = 10 + cfg.response_s
+    for turn in range(cfg.max_turns):
+        (start,) = operator.poll(round(t * NS), _joints(t, 44.0), auto)
+        assert start.wheel_speeds_radps is not None and any(start.wheel_speeds_radps)
+        t_out = t + cfg.turn_timeout_s
+        assert operator.poll(round((t_out - 1) * NS), _joints(t_out - 1, 44.0), auto) == []
+        (stop,) = operator.poll(round(t_out * NS), _joints(t_out, 44.0), auto)
+        assert stop.wheel_speeds_radps == (0.0, 0.0, 0.0, 0.0)
+        assert not operator.jammed
+        t = t_out + cfg.retry_s
+    assert operator.poll(round(t * NS), _joints(t, 44.0), auto) == [] and operator.jammed
+    later = t + 10 * cfg.retry_s  # nothing more is scripted: no endless refusals
+    assert operator.poll(round(later * NS), _joints(later, 44.0), auto) == []
+    assert operator.next_ns() is None
+    # someone else brings it back (the live channel): the next trip starts afresh
+    auto.on_fault(FaultEvent(round(later * NS), RULES["axle_limit"], False))
+    auto.request(round(later * NS), AutonomyMode.AUTONOMOUS)
+    operator.poll(round((later + 1) * NS), _joints(later + 1, 0.0), auto)
+    assert not operator.jammed
+    auto.on_fault(FaultEvent(round((later + 2) * NS), RULES["axle_limit"], True))
+    operator.poll(round((later + 2) * NS), _joints(later + 2, 45.0), auto)
+    t2 = later + 2 + cfg.response_s
+    (again,) = operator.poll(round(t2 * NS), _joints(t2, 45.0), auto)
+    assert again.wheel_speeds_radps is not None and any(again.wheel_speeds_radps)
+
+
+def test_a_turn_stopped_short_of_centre_is_followed_by_another(operator: FieldOperator) -> None:
+    # the 24-hour run's case: a wheel held by a rock, the turn timed out at 11 deg
     auto = _tripped()
     cfg = operator.cfg
     operator.poll(10 * NS, _joints(10, 45.0), auto)
     t = 10 + cfg.response_s
     operator.poll(round(t * NS), _joints(t, 45.0), auto)
-    t_out = t + cfg.recentre_timeout_s
-    assert operator.poll(round((t_out - 1) * NS), _joints(t_out - 1, 44.0), auto) == []
-    (stop,) = operator.poll(round(t_out * NS), _joints(t_out, 44.0), auto)
-    assert stop.wheel_speeds_radps == (0.0, 0.0, 0.0, 0.0) and operator.jammed
-    later = t_out + 10 * cfg.retry_s  # nothing more is scripted: no endless refusals
-    assert operator.poll(round(later * NS), _joints(later, 44.0), auto) == []
-    assert operator.next_ns() is None
+    t_out = t + cfg.turn_timeout_s
+    operator.poll(round(t_out * NS), _joints(t_out, 11.0), auto)  # the switch is open now
+    auto.on_fault(FaultEvent(round((t_out + 1) * NS), RULES["axle_limit"], False))
+    t = t_out + cfg.retry_s
+    (turn,) = operator.poll(round(t * NS), _joints(t, 11.0), auto)
+    assert turn.wheel_speeds_radps is not None and turn.wheel_speeds_radps[0] > 0
+    (stop,) = operator.poll(round((t + 2) * NS), _joints(t + 2, 2.0), auto)
+    assert stop.wheel_speeds_radps == (0.0, 0.0, 0.0, 0.0)
+    t = t + 2 + cfg.retry_s
+    (ask,) = operator.poll(round(t * NS), _joints(t, 2.0), auto)
+    assert ask.requested_mode is AutonomyMode.AUTONOMOUS
 
 
 def test_other_operator_faults_get_a_promotion_after_the_response_time(
@@ -91,7 +128,7 @@ def test_other_operator_faults_get_a_promotion_after_the_response_time(
     t = 10 + operator.cfg.response_s
     (ask,) = operator.poll(round(t * NS), [], auto)
     assert ask.requested_mode is AutonomyMode.AUTONOMOUS and ask.wheel_speeds_radps is None
-    assert operator.recentrings == 0
+    assert operator.turns_total == 0
 
 
 def test_nothing_to_do_in_autonomous_mode(operator: FieldOperator) -> None:

@@ -150,7 +150,7 @@ def test_the_field_operators_wheel_turn_brings_the_axle_off_its_stop() -> None:
         while abs(w.state().axle_yaw_rad) > operator.cfg.centred_rad:
             w.step(0.04)
             turned_s += 0.04
-            assert turned_s < operator.cfg.recentre_timeout_s
+            assert turned_s < operator.cfg.turn_timeout_s
         s = w.state()
         assert not s.limit_switch
         # ~40 deg at the 0.1 m/s rim speed: ~6 s (7 deg/s on the 1.6 m track, plus slip)
