@@ -74,7 +74,7 @@ def test_a_held_axle_gets_more_turns_then_is_left_and_the_count_resets(
     cfg = operator.cfg
     operator.poll(10 * NS, _joints(10, 45.0), auto)
     t = 10 + cfg.response_s
-    for turn in range(cfg.max_turns):
+    for _ in range(cfg.max_turns):
         (start,) = operator.poll(round(t * NS), _joints(t, 44.0), auto)
         assert start.wheel_speeds_radps is not None and any(start.wheel_speeds_radps)
         t_out = t + cfg.turn_timeout_s
