@@ -38,6 +38,8 @@ class MissionData:
     timeline: Timeline  # what was injected
     onboard_summary: dict[str, Any]  # Onboard.summary(truth)
     collisions: int | None = None  # None: the world has no contact model (kinematic)
+    # physics: (from t_ns, goal xy) of each leg the navigator drove; None: kinematic
+    leg_targets: tuple[tuple[int, tuple[float, float]], ...] | None = None
 
     @classmethod
     def of(
@@ -51,6 +53,7 @@ class MissionData:
         onboard: Onboard,
         timeline: Timeline,
         collisions: int | None = None,
+        leg_targets: tuple[tuple[int, tuple[float, float]], ...] | None = None,
     ) -> MissionData:
         return cls(
             scenario,
@@ -67,6 +70,7 @@ class MissionData:
             timeline,
             onboard.summary(truth),
             collisions,
+            leg_targets,
         )
 
     @property

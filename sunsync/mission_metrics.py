@@ -165,14 +165,18 @@ def _route_targets(
 
 
 def heading_errors_deg(data: MissionData) -> Weighted:
-    """Fig. 25: heading minus the bearing to the executive's current target (the next
-    node of the plan being followed), signed, over driving time. The target comes from
-    the true position, as the executive would place it with a perfect pose."""
+    """Fig. 25: heading minus the bearing to the current target, signed, over driving
+    time. At physics fidelity the target is the goal of the leg the navigator was
+    driving (`leg_targets`: past a node it came near, the node after it); otherwise
+    the executive's (the next node of the plan being followed), placed from the true
+    position as the executive would with a perfect pose."""
     t = data.truth.array("t_ns").astype(np.int64)
     xy = np.concatenate(data.truth.xyz_m)[:, :2]
     yaw = data.truth.array("yaw_rad")
     drive = driving_mask(data.truth)
     w = truth_weights_s(data.truth)
+    if data.leg_targets is not None:
+        return _errors_to(data.leg_targets, t, xy, yaw, drive, w)
     arrive_m = ExecutiveConfig().arrive_m
     values, weights = [], []
     for plan, t0, t1 in plan_periods(data):
@@ -190,6 +194,26 @@ def heading_errors_deg(data: MissionData) -> Weighted:
     if not values:
         return Weighted(np.zeros(0), np.zeros(0))
     return Weighted(np.concatenate(values), np.concatenate(weights))
+
+
+def _errors_to(
+    targets: tuple[tuple[int, tuple[float, float]], ...],
+    t: NDArray[np.int64],
+    xy: FloatArray,
+    yaw: FloatArray,
+    drive: NDArray[np.bool_],
+    w: FloatArray,
+) -> Weighted:
+    """Heading minus the bearing to the target in force at each sample (degrees)."""
+    if not targets:
+        return Weighted(np.zeros(0), np.zeros(0))
+    t_from = np.array([t0 for t0, _ in targets], dtype=np.int64)
+    goal = np.array([g for _, g in targets], dtype=np.float64).reshape(-1, 2)
+    k = np.searchsorted(t_from, t, side="right") - 1
+    d = goal[np.maximum(k, 0)] - xy
+    ok = drive & (k >= 0) & (np.hypot(d[:, 0], d[:, 1]) > BEARING_MIN_M)
+    err = np.angle(np.exp(1j * (yaw - np.arctan2(d[:, 1], d[:, 0]))))
+    return Weighted(np.degrees(err[ok]), w[ok])
 
 
 def localization_errors_m(data: MissionData) -> tuple[NDArray[np.int64], FloatArray]:

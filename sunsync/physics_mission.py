@@ -160,6 +160,7 @@ class PhysicsRun:
     reached_final_goal: bool
     outcome: str  # completed, stuck, time_limit, slice
     legs: list[dict[str, Any]]
+    leg_targets: tuple[tuple[int, tuple[float, float]], ...]  # (from t_ns, goal xy)
     profile: dict[str, float]
 
     def summary(self) -> dict[str, Any]:
@@ -223,6 +224,7 @@ class PhysicsMission:
         self.new_plan = False  # set by a replan, read by the leg in progress
         self.end_reason: str | None = None  # why the hook ended the leg in progress
         self.leg_target: tuple[float, float] | None = None
+        self.leg_targets: list[tuple[int, tuple[float, float]]] = []  # (from t_ns, goal)
         self.closest_m = math.inf  # the estimated pose's closest approach to the leg's goal
         self.passed: set[tuple[float, float]] = set()  # nodes passed, not touched
         self.on_progress: Callable[[float, float], None] | None = None
@@ -297,6 +299,7 @@ class PhysicsMission:
         self.new_plan = False
         self.end_reason = None
         self.leg_target = target
+        self.leg_targets.append((self.loop.world.t_ns, target))
         self.closest_m = math.inf
         wall0, t0 = time.perf_counter(), self.loop.world.t_ns
         res = self.loop.drive_to(target, hook=self._hook)
@@ -572,6 +575,7 @@ class PhysicsMission:
             reached_final_goal=bool(ex.node >= len(ex.route.xy_m) - 1),
             outcome=outcome,
             legs=legs,
+            leg_targets=tuple(self.leg_targets),
             profile=self.profile.table(self.onboard.process_s),
         )
 
@@ -656,6 +660,7 @@ def run_physics_mission(
         onboard,
         inputs.timeline,
         collisions=run.collisions,
+        leg_targets=run.leg_targets,
     )
     report_path = write_report(out_dir, data)
     lap("report")

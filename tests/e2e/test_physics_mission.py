@@ -68,6 +68,8 @@ def test_the_first_leg_reaches_its_waypoint_without_collision(physics_slice) -> 
     assert isinstance(s["collisions"], int) and s["collisions"] == 0
     # the live fused pose against the true base_link: dGPS at a few cm, 1.5 Hz cycles
     assert 0.0 < s["ate_rmse_m"] < 0.3
+    # Fig. 25 against the leg's goal: a ~20 m leg driven nearly straight at it
+    assert s["heading_error"]["median_abs_deg"] < 20.0, s["heading_error"]
 
 
 def test_summary_has_the_kinematic_fields_with_no_nulls(physics_slice) -> None:  # type: ignore[no-untyped-def]
