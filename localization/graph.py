@@ -324,13 +324,15 @@ class KeyframeGraph:
 
     # --- one keyframe -----------------------------------------------------------------
 
-    def next(self, j: int, prev: gtsam.Values, prev_cov_tangent: FloatArray) -> KeyframeFactors:
+    def next(
+        self, j: int, prev: gtsam.Values, prev_cov_tangent: FloatArray, gate: bool = True
+    ) -> KeyframeFactors:
         """Keyframe j of this run (global k0 + j): the motion factor from j-1 (whose
         estimate is in `prev` and whose 6 x 6 covariance, Pose3 tangent, is
         `prev_cov_tangent`) and the absolute factors, with a predicted initial value.
-        The GNSS gate compares a fix with the predicted position and its covariance: the
-        previous position's, its heading error swung over the step (R [d]x P_rot [d]x^T
-        R^T), and the motion's."""
+        The GNSS gate (off with `gate` False) compares a fix with the predicted position
+        and its covariance: the previous position's, its heading error swung over the
+        step (R [d]x P_rot [d]x^T R^T), and the motion's."""
         out = KeyframeFactors()
         k = self.k0 + j
         pose_prev = prev.atPose3(X(k - 1))
@@ -341,7 +343,7 @@ class KeyframeGraph:
         pred_cov = r @ prev_cov_tangent[3:, 3:] @ r.T + swing + motion_var
         predicted = pose_prev.compose(delta)
         out.values.insert(X(k), self.absolute_pose(j, predicted))
-        self._absolute(out, j, predicted, pred_cov)
+        self._absolute(out, j, predicted, pred_cov if gate else None)
         out.predicted_position_cov = pred_cov
         return out
 

@@ -94,6 +94,7 @@ class OnlineFuser:
         self.latest_ns = -(2**62)
         self.gnss_rejected = 0
         self._latest: OnlineEstimate | None = None
+        self._fix_ns: int | None = None  # the last keyframe with an accepted fix
         self._gnss_enu = np.zeros((0, 3))  # ENU of the buffered fixes converted so far
         self._frame: EnuFrame | None = None
 
@@ -144,9 +145,13 @@ class OnlineFuser:
         if len(chosen):
             run = np.concatenate([[last], cand[chosen]]).astype(np.int64)
             builder = KeyframeGraph(streams, self.cfg, run, len(self.key_t_ns) - 1)
+            reset_ns = round(self.cfg.gnss_gate_reset_s * 1e9)
             for j in range(1, len(run)):
-                f = builder.next(j, self.estimate, self.last_cov)
+                gate = self._fix_ns is None or run[j] - self._fix_ns < reset_ns
+                f = builder.next(j, self.estimate, self.last_cov, gate)
                 self.gnss_rejected += f.gnss_rejected
+                if f.gnss_sigma_m is not None:
+                    self._fix_ns = int(run[j])
                 self._commit(f.graph, f.values, int(run[j]))
         self._trim()
         return self.latest()
