@@ -173,47 +173,44 @@ def heading_errors_deg(data: MissionData) -> Weighted:
     t = data.truth.array("t_ns").astype(np.int64)
     xy = np.concatenate(data.truth.xyz_m)[:, :2]
     yaw = data.truth.array("yaw_rad")
-    drive = driving_mask(data.truth)
-    w = truth_weights_s(data.truth)
     if data.leg_targets is not None:
-        return _errors_to(data.leg_targets, t, xy, yaw, drive, w)
+        target = _leg_targets_at(data.leg_targets, t)
+    else:
+        target = _executive_targets_at(data, t, xy)
+    d = target - xy
+    with np.errstate(invalid="ignore"):  # NaN: no target yet
+        ok = driving_mask(data.truth) & (np.hypot(d[:, 0], d[:, 1]) > BEARING_MIN_M)
+    err = np.angle(np.exp(1j * (yaw - np.arctan2(d[:, 1], d[:, 0]))))
+    return Weighted(np.degrees(err[ok]), truth_weights_s(data.truth)[ok])
+
+
+def _leg_targets_at(
+    targets: tuple[tuple[int, tuple[float, float]], ...], t: NDArray[np.int64]
+) -> FloatArray:
+    """(N, 2): the goal of the leg in force at each stamp; NaN before the first leg."""
+    out = np.full((t.size, 2), np.nan)
+    if not targets:
+        return out
+    t_from = np.array([t0 for t0, _ in targets], dtype=np.int64)
+    goal = np.array([g for _, g in targets], dtype=np.float64).reshape(-1, 2)
+    k = np.searchsorted(t_from, t, side="right") - 1
+    out[k >= 0] = goal[k[k >= 0]]
+    return out
+
+
+def _executive_targets_at(data: MissionData, t: NDArray[np.int64], xy: FloatArray) -> FloatArray:
+    """(N, 2): the executive's target node at each true position, plan by plan; NaN
+    outside every plan's period."""
+    out = np.full((t.size, 2), np.nan)
     arrive_m = ExecutiveConfig().arrive_m
-    values, weights = [], []
     for plan, t0, t1 in plan_periods(data):
         sel = np.flatnonzero((t >= t0) & (t < t1))
         if sel.size == 0:
             continue
         nodes = np.ascontiguousarray(Route.of(plan).xy_m, dtype=np.float64)
         pos = np.ascontiguousarray(xy[sel], dtype=np.float64)
-        target = nodes[_route_targets(nodes, pos, LOCATE_WINDOW, LOOP_TOLERANCE_M, arrive_m)]
-        d = target - pos
-        ok = drive[sel] & (np.hypot(d[:, 0], d[:, 1]) > BEARING_MIN_M)
-        err = np.angle(np.exp(1j * (yaw[sel] - np.arctan2(d[:, 1], d[:, 0]))))
-        values.append(np.degrees(err[ok]))
-        weights.append(w[sel][ok])
-    if not values:
-        return Weighted(np.zeros(0), np.zeros(0))
-    return Weighted(np.concatenate(values), np.concatenate(weights))
-
-
-def _errors_to(
-    targets: tuple[tuple[int, tuple[float, float]], ...],
-    t: NDArray[np.int64],
-    xy: FloatArray,
-    yaw: FloatArray,
-    drive: NDArray[np.bool_],
-    w: FloatArray,
-) -> Weighted:
-    """Heading minus the bearing to the target in force at each sample (degrees)."""
-    if not targets:
-        return Weighted(np.zeros(0), np.zeros(0))
-    t_from = np.array([t0 for t0, _ in targets], dtype=np.int64)
-    goal = np.array([g for _, g in targets], dtype=np.float64).reshape(-1, 2)
-    k = np.searchsorted(t_from, t, side="right") - 1
-    d = goal[np.maximum(k, 0)] - xy
-    ok = drive & (k >= 0) & (np.hypot(d[:, 0], d[:, 1]) > BEARING_MIN_M)
-    err = np.angle(np.exp(1j * (yaw - np.arctan2(d[:, 1], d[:, 0]))))
-    return Weighted(np.degrees(err[ok]), w[ok])
+        out[sel] = nodes[_route_targets(nodes, pos, LOCATE_WINDOW, LOOP_TOLERANCE_M, arrive_m)]
+    return out
 
 
 def localization_errors_m(data: MissionData) -> tuple[NDArray[np.int64], FloatArray]:

@@ -122,11 +122,10 @@ class Onboard:
     @property
     def teleop_wheels_radps(self) -> tuple[float, float, float, float] | None:
         """The operator's wheel speeds (FL FR RL RR) while in monitored teleoperation
-        and not all zero; else None (the rover is the navigator's, or stands)."""
+        and not all zero; else None (the rover is the navigator's, or stands). Any other
+        mode clears them (`_process`)."""
         w = self._wheels_radps
-        if self.autonomy.mode is not AutonomyMode.MONITORED_TELEOP or w is None or not any(w):
-            return None
-        return w
+        return w if w is not None and any(w) else None
 
     def _may_replan(self) -> bool:
         """Free to drive but for the executive's own goal_unreachable stop."""

@@ -223,7 +223,6 @@ class PhysicsMission:
         self.last_status_ns = self.loop.world.t_ns
         self.new_plan = False  # set by a replan, read by the leg in progress
         self.end_reason: str | None = None  # why the hook ended the leg in progress
-        self.leg_target: tuple[float, float] | None = None
         self.leg_targets: list[tuple[int, tuple[float, float]]] = []  # (from t_ns, goal)
         self.closest_m = math.inf  # the estimated pose's closest approach to the leg's goal
         self.passed: set[tuple[float, float]] = set()  # nodes passed, not touched
@@ -237,6 +236,11 @@ class PhysicsMission:
     def _set_sun(self, t_ns: int) -> None:
         """The Sun the cameras see: the ephemeris at mission time (not a course's)."""
         self.loop.sun_enu = self.sun.at(np.array([t_ns], dtype=np.int64)).sun_enu[0]
+
+    @property
+    def leg_target(self) -> tuple[float, float] | None:
+        """The goal of the leg in progress (or the last one driven)."""
+        return self.leg_targets[-1][1] if self.leg_targets else None
 
     # --- time and faults --------------------------------------------------------------
 
@@ -298,7 +302,6 @@ class PhysicsMission:
         self.bag.driving = True
         self.new_plan = False
         self.end_reason = None
-        self.leg_target = target
         self.leg_targets.append((self.loop.world.t_ns, target))
         self.closest_m = math.inf
         wall0, t0 = time.perf_counter(), self.loop.world.t_ns

@@ -152,15 +152,21 @@ def test_route_targets_match_the_executive_logic_on_a_looping_route() -> None:
     assert fast[-1] == len(nodes) - 1 and np.all(np.diff(fast) >= 0)
 
 
-def test_heading_error_is_heading_minus_bearing_to_the_next_node() -> None:
-    # a straight east route with nodes every 20 m; the rover drives it 5 deg to the left
+def _east_drive(duration_s: float) -> tuple[Plan, np.ndarray, TruthLog]:
+    """A straight east route with nodes every 20 m, driven at 0.3 m/s heading 5 deg to
+    the left of it: the plan, the true positions (1 Hz) and the truth log."""
     xs = np.arange(0.0, 101.0, 20.0)
     plan = _plan(list(xs / 0.3), [(x, 0.0) for x in xs], [0.0] * 6, [0.3] * 5 + [0.0])
-    t = np.arange(0.0, 300.0)
+    t = np.arange(0.0, duration_s)
     xy = np.column_stack([0.3 * t, np.zeros_like(t)])
     truth = _truth(
         t, xy, np.full(t.size, np.radians(5.0)), np.full(t.size, 0.3), np.array([0, 1.0, 0])
     )
+    return plan, xy, truth
+
+
+def test_heading_error_is_heading_minus_bearing_to_the_next_node() -> None:
+    plan, xy, truth = _east_drive(300.0)
     got = heading_errors_deg(_data([(T0, plan)], truth))
     np.testing.assert_allclose(got.value, 5.0, atol=1e-9)
     # samples within a metre of the last node are arrival, not steering: left out
@@ -171,20 +177,14 @@ def test_at_physics_fidelity_the_heading_error_is_to_the_leg_being_driven() -> N
     # the rover drives east 5 deg left of it; the first leg's goal lies east, the
     # second (from t = 100 s) is the node after a passed one, due north of the rover's
     # track: there the error is 5 - 90 deg, whatever the route locator would make of it
-    xs = np.arange(0.0, 101.0, 20.0)
-    plan = _plan(list(xs / 0.3), [(x, 0.0) for x in xs], [0.0] * 6, [0.3] * 5 + [0.0])
-    t = np.arange(0.0, 200.0)
-    xy = np.column_stack([0.3 * t, np.zeros_like(t)])
-    truth = _truth(
-        t, xy, np.full(t.size, np.radians(5.0)), np.full(t.size, 0.3), np.array([0, 1.0, 0])
-    )
-    legs = ((T0, (1000.0, 0.0)), (T0 + 100 * S, (float(xy[100, 0]) + 0.0, 500.0)))
+    plan, xy, truth = _east_drive(200.0)
+    legs = ((T0, (1000.0, 0.0)), (T0 + 100 * S, (float(xy[100, 0]), 500.0)))
     got = heading_errors_deg(_data([(T0, plan)], truth, leg_targets=legs))
     first = np.arange(got.value.size) < 100
     np.testing.assert_allclose(got.value[first], 5.0, atol=1e-9)
     # due north of the sample at t = 100 s, then slightly behind as the rover goes on
     assert got.value[100] == pytest.approx(5.0 - 90.0, abs=1e-9)
-    assert np.all(got.value[101:] < -85.0) and got.value.size == t.size
+    assert np.all(got.value[101:] < -85.0) and got.value.size == len(xy)
 
 
 def test_goals_are_reached_in_order_from_the_true_path() -> None:
