@@ -92,12 +92,17 @@ def cell_moments(local_xyz_m: FloatArray, shape: tuple[int, int], cell_m: float)
 def _clip_mask(
     z: FloatArray,
     idx: NDArray[np.int64],
-    size: int,
+    rows: int,
+    cols: int,
     clip_sigma: float,
     floor_m: float,
     min_cell_points: int,
 ) -> NDArray[np.bool_]:
-    """Which points (inside the grid) survive one pass of per-cell sigma clipping."""
+    """Which points (inside the grid) survive one pass of sigma clipping: a point
+    goes when it lies off the other points of its cell and, in a cell too sparse for
+    the old test to have caught it, no other point of its cell or the 8 around it lies
+    within the same tolerance of its height."""
+    size = rows * cols
     n = np.zeros(size)
     s1 = np.zeros(size)
     s2 = np.zeros(size)
@@ -107,16 +112,34 @@ def _clip_mask(
             n[k] += 1.0
             s1[k] += z[i]
             s2[k] += z[i] * z[i]
+    # among n points one lies at most (n - 1) / sqrt(n) std off their mean: past this n
+    # it can lie clip_sigma off
+    dense = ((clip_sigma + np.sqrt(clip_sigma**2 + 4.0)) / 2.0) ** 2
+    order = np.argsort(idx)  # the points cell by cell (outside ones first)
+    start = np.searchsorted(idx[order], np.arange(size + 1))
     keep = np.zeros(idx.shape[0], dtype=np.bool_)
     for i in range(idx.shape[0]):
         k = idx[i]
         if k < 0:
             continue
-        nn = max(n[k], 1.0)
-        mean = s1[k] / nn
-        var = max(s2[k] / nn - mean**2, 0.0)
+        if n[k] < min_cell_points:
+            keep[i] = True
+            continue
+        others = n[k] - 1.0
+        mean = (s1[k] - z[i]) / others
+        var = max((s2[k] - z[i] * z[i]) / others - mean**2, 0.0)
         tol = clip_sigma * max(np.sqrt(var), floor_m)
-        keep[i] = n[k] < min_cell_points or abs(z[i] - mean) <= tol
+        if abs(z[i] - mean) <= tol or n[k] > dense:
+            keep[i] = abs(z[i] - mean) <= tol
+            continue
+        r, c = k // cols, k % cols
+        for rr in range(max(r - 1, 0), min(r + 2, rows)):
+            for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                j0 = rr * cols + cc
+                for q in range(start[j0], start[j0 + 1]):
+                    j = order[q]
+                    if j != i and abs(z[j] - z[i]) <= tol:
+                        keep[i] = True
     return keep
 
 
@@ -129,16 +152,29 @@ def clipped_points(
     min_cell_points: int = 3,
 ) -> FloatArray:
     """The points inside the grid whose height lies within `clip_sigma` standard
-    deviations (at least `floor_m`) of their cell's mean height: one pass of sigma
-    clipping, which drops sparse stereo mismatches floating above (or sunk below) the
-    surface before the fits; cells with fewer than `min_cell_points` keep all."""
+    deviations (at least `floor_m`) of the mean height of the other points in their
+    cell: one pass of sigma clipping, which drops sparse stereo mismatches floating
+    above (or sunk below) the surface before the fits; cells with fewer than
+    `min_cell_points` keep all.
+    Each point is tested against its cell's *other* points (the externally studentised
+    residual): against statistics that include it, a point among n can lie at most
+    (n - 1) / sqrt(n) standard deviations from the mean, under 2.5 for n < 9, so one
+    mismatch in a sparse cell (far range at 320 x 240) was never clipped. Its cell's
+    std then read as a step, and the patch's maximum spread it to 5 x 5 cells: phantom
+    walls on open ground. In such a sparse cell a point off its cell's others is kept
+    when another point of the 3 x 3 cells around lies as high: a mismatch is alone, a
+    surface is not (a rock one cell wide shows one or two points on top among the
+    ground's at 320 x 240; the test against the cell alone cut benchmarks/perception's
+    recall there to 0.980). Dense cells are clipped against their others alone: there
+    a cluster of mismatches would vouch for each other."""
     rows, cols = shape
     pts = np.ascontiguousarray(local_xyz_m, dtype=np.float64)
     idx = _cell_index(pts, rows, cols, cell_m)
     keep = _clip_mask(
         np.ascontiguousarray(pts[:, 2]),
         idx,
-        rows * cols,
+        rows,
+        cols,
         clip_sigma,
         floor_m,
         min_cell_points,

@@ -14,6 +14,7 @@ Disparity d = x_left - x_right (pixels); range Z = f B / (d + doffs), doffs = cx
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -372,8 +373,11 @@ class StereoPipeline:
         n = derived_num_disparities(params, rig.focal_px, rig.baseline_m, rig.doffs_px)
         self.matcher = DisparityMatcher(params, n)
         f = params.filters
+        self.far_m = min(
+            f.max_range_m, math.sqrt(f.max_range_step_m * rig.focal_px * rig.baseline_m)
+        )
         self.window_px = (
-            rig.disparity_for_range_px(f.max_range_m),
+            rig.disparity_for_range_px(self.far_m),
             rig.disparity_for_range_px(f.min_range_m),
         )
 

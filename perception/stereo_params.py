@@ -17,6 +17,7 @@ defaults below (tuned on Middlebury *motorcycle*, see benchmarks/stereo_middlebu
     left_right_max_diff_px = 0.0  # 1.0: explicit check, 2x SGBM cost (see StereoFilters)
     min_range_m = 1.0
     max_range_m = 12.0
+    max_range_step_m = 1.3    # and no farther than where a pixel of disparity spans this
 
     [cloud]
     voxel_m = 0.05
@@ -83,6 +84,12 @@ class StereoFilters:
     left_right_max_diff_px: float = 0.0
     min_range_m: float = 1.0  # section 2.9.1
     max_range_m: float = 12.0
+    # ... and no farther than where one pixel of disparity spans this much range,
+    # r^2 / (f B): 1.3 m is the 640 x 480 pair's at 12 m, so 320 x 240 (half the focal
+    # length) maps to 8.5 m. Assumed rule: at 320 x 240 beyond ~9 m, 1-2 % of the
+    # 25 cm cells on open ground read a height spread over 9 cm (0.1-0.5 % nearer, under
+    # 0.1 % at 640 x 480 out to 12 m), and each became a phantom wall in the fused map
+    max_range_step_m: float = 1.3
     match_left_border: bool = True
 
 
@@ -173,6 +180,12 @@ def _problem(p: StereoParams) -> tuple[str, Any, str] | None:
             "filters.max_range_m",
             f.max_range_m,
             f"must exceed min_range_m = {f.min_range_m}",
+        ),
+        (
+            f.max_range_step_m > 0,
+            "filters.max_range_step_m",
+            f.max_range_step_m,
+            "use a positive range in metres per pixel of disparity",
         ),
         (c.voxel_m > 0, "cloud.voxel_m", c.voxel_m, "use a positive voxel size in metres"),
         (c.stride_px >= 1, "cloud.stride_px", c.stride_px, "use 1 (every pixel) or more"),

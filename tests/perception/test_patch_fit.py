@@ -110,11 +110,35 @@ def test_sigma_clipping_against_a_per_cell_loop() -> None:
     for i in range(n):
         if not (0 <= ci[i] < shape[1] and 0 <= ri[i] < shape[0]):
             continue
-        cell = z[(ci == ci[i]) & (ri == ri[i])]
-        tol = 2.5 * max(cell.std(), 0.02)
-        if len(cell) < 3 or abs(z[i] - cell.mean()) <= tol:
+        same = (ci == ci[i]) & (ri == ri[i])
+        others = z[same & (np.arange(n) != i)]
+        tol = 2.5 * max(others.std(), 0.02)
+        block = (np.abs(ci - ci[i]) <= 1) & (np.abs(ri - ri[i]) <= 1) & (np.arange(n) != i)
+        block &= (ci >= 0) & (ci < shape[1]) & (ri >= 0) & (ri < shape[0])
+        # a cell of 9 or more points could already clip one point 2.5 std off
+        supported = same.sum() < 9 and np.any(np.abs(z[block] - z[i]) <= tol)
+        if same.sum() < 3 or abs(z[i] - others.mean()) <= tol or supported:
             slow.append(pts[i])
     # same points in the same order; the std by E[z^2] - E[z]^2 vs numpy's two-pass
     # differs by ~1e-17 m, far from any point's distance to the clipping threshold
     np.testing.assert_array_equal(kept, np.array(slow))
     assert len(kept) < n - 20  # the mismatches and the off-grid points went
+
+
+def test_one_mismatch_in_a_sparse_cell_is_clipped() -> None:
+    # four points on the ground and one 15 cm above: against statistics that include it
+    # the mismatch lies 2.0 std from the mean (at most (n - 1) / sqrt(n) for n = 5) and
+    # survived 2.5-sigma clipping; against the other four (std 5 mm) it is 30 std off
+    z = np.array([0.0, 0.01, -0.005, 0.005, 0.15])
+    pts = np.column_stack([np.full(5, 0.1), np.full(5, 0.1), z])
+    kept = clipped_points(pts, (1, 1), CELL_M, 2.5, 0.02, 3)
+    np.testing.assert_array_equal(kept[:, 2], z[:4])
+
+
+def test_a_two_level_cell_keeps_both_levels() -> None:
+    # a rock's edge across a cell: half the points on the ground, half 20 cm up. Each
+    # point's others spread ~0.1 m, so none is clipped and the cell's std reads the step
+    z = np.array([0.0, 0.005, -0.005, 0.2, 0.205, 0.195])
+    pts = np.column_stack([np.full(6, 0.1), np.full(6, 0.1), z])
+    kept = clipped_points(pts, (1, 1), CELL_M, 2.5, 0.02, 3)
+    assert len(kept) == 6

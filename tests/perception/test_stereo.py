@@ -127,6 +127,22 @@ def test_pipeline_range_window_and_map_transform() -> None:
     assert np.isfinite(StereoPipeline(rig, near).disparity(left, right)).mean() < 0.1
 
 
+def test_far_limit_keeps_the_range_step_of_the_vga_pair_at_12_m() -> None:
+    from sunsync.sim.camera import StereoRig, camera_infos
+
+    # r^2 / (f B) = 1.3 m per pixel of disparity: 640 x 480 (f = 554.3 px, B = 0.2 m)
+    # reaches 12.0 m (sqrt(1.3 x 110.9) = 12.004, capped by max_range_m); 320 x 240 has
+    # half the focal length and so 1 / sqrt(2) of the reach
+    far = {
+        w: StereoPipeline(
+            stereo_rig(*camera_infos(StereoRig(width_px=w, height_px=h), 0)), StereoParams()
+        ).far_m
+        for w, h in ((640, 480), (320, 240))
+    }
+    assert far[640] == 12.0
+    assert abs(far[320] - math.sqrt(1.3 * 277.13 * 0.2)) < 0.01  # 8.49 m
+
+
 def test_to_map_and_voxel_cloud() -> None:
     rig = stereo_rig(*infos())
     T = np.eye(4)

@@ -52,7 +52,9 @@ def test_headless_sweep_saves_the_entities(tmp_path: Path, monkeypatch: pytest.M
     assert rows["block_size_px=5"]["params"]["sgbm"]["block_size_px"] == 5
     # flat ground fills rows below the horizon; inside 1-12 m that is 92 of 240 rows
     # (0.38 of the image): most of it matches, and none of it is impassable
-    assert rows["block_size_px=3"]["valid_fraction"] > 0.3
+    # the ground from 1 m out to the pair's far limit (8.5 m at f = 277 px): rows 49-120
+    # below the horizon, 0.30 of the image
+    assert rows["block_size_px=3"]["valid_fraction"] > 0.25
     assert rows["block_size_px=3"]["impassable_fraction"] < 0.05
 
 
