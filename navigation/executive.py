@@ -2,7 +2,9 @@
 Navigator on schedule, waits at early arrivals, tracks the schedule slack and the
 energy margin against the plan, and, "if the time to reach the goal jeopardizes
 Sun-synchrony", asks the planner for a new plan from the current state (section 4:
-"run-time replanning with TEMPEST"). An unreachable goal becomes a fault.
+"run-time replanning with TEMPEST"): when late, short of energy, or so short that
+the deficit carried through the rest of the plan would take the battery below the
+reserve. An unreachable goal becomes a fault.
 
 Progress is the rover's projection onto the plan's route, which only moves forward.
 At a point of the route the plan's *latest* time there is the deadline: the slack is
@@ -63,6 +65,14 @@ class ExecutiveConfig:
     # fault, an operator, a delay) and a replan would be stale before it could be used
     moved_m: float = 0.5
     held_after_s: float = 60.0
+    # also replan when the energy deficit now, carried through the rest of the plan,
+    # would take the battery this far below the reserve at the plan's lowest point
+    # ahead (assumed: battery_margin_wh's 25 Wh, the slack a replan keeps anyway; at 0
+    # devon-2001's kinematic run replanned for a 1.3 Wh deficit). TEMPEST plans down to
+    # the reserve, so the fixed deficit above was only reached with the battery already
+    # on it, where no replan is tried (the 24 h physics run of session 6: late into
+    # terrain shadow from 05:30, the battery went from 175 Wh to empty with no replan)
+    reserve_guard_wh: float = 25.0
     # replan as if the battery held this much less than measured (assumed): the world's
     # true power differs from the planner's prediction, and a replan from a drained
     # battery plans to the reserve exactly; without the margin no plan, then with none
@@ -204,7 +214,10 @@ class MissionExecutive:
             self._moved_xy, self._moved_ns = position_xy_m, t_ns
         driving_planned = t_ns >= r.leave_ns[self.node]
         held = driving_planned and (t_ns - self._moved_ns) / NS_PER_S > cfg.held_after_s
-        late = slack_s < -cfg.lateness_s or margin_wh < -cfg.energy_deficit_wh
+        short = (
+            self._lowest_ahead_wh(t_ns) + margin_wh < self.plan.reserve_wh - cfg.reserve_guard_wh
+        )
+        late = slack_s < -cfg.lateness_s or margin_wh < -cfg.energy_deficit_wh or short
         late = late or self._unreachable  # keep trying
         held = held and not self._unreachable  # stopped by its own fault, not held
         spaced = (
@@ -233,6 +246,12 @@ class MissionExecutive:
             t_ns, self.goals_done, float(slack_s), float(margin_wh), self.replans
         )
         return ExecutiveUpdate(status, new_plan, fault)
+
+    def _lowest_ahead_wh(self, t_ns: int) -> float:
+        """The plan's lowest energy from t_ns to its end."""
+        r = self.route
+        ahead = r.plan_wh[r.plan_t_ns >= t_ns]
+        return float(ahead.min()) if ahead.size else float(r.plan_wh[-1])
 
     @property
     def _goal_count(self) -> int:

@@ -87,3 +87,26 @@ def test_pose_tracker_dead_reckons_through_a_dropout() -> None:
     x, y = pt.position()  # type: ignore[misc]
     assert x == pytest.approx(5 + 16 * np.cos(yaw), abs=1e-9)
     assert y == pytest.approx(2 + 16 * np.sin(yaw), abs=1e-9)
+
+
+def test_replans_before_the_deficit_would_breach_the_reserve_ahead() -> None:
+    """The plan dips to 110 Wh at 400 s (reserve 100): 40 Wh short at 100 s the rover
+    would reach the dip at 70 Wh, past the 25 Wh guard under the reserve, long before
+    the fixed 105 Wh deficit trips. 30 Wh short (80 Wh at the dip) it would not."""
+    calls = []
+
+    def replanner(xy, t_ns, wh, goal):  # type: ignore[no-untyped-def]
+        calls.append(wh)
+        return _plan(t_ns)
+
+    t = np.array([0, 400, 700, 1000, 1400]) * NS
+    xy = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 0.0], [100.0, 0.0], [100.0, 100.0]])
+    energy = np.array([300.0, 110.0, 310.0, 330.0, 320.0])
+    dip = Plan("dip", t, xy, np.zeros(5), np.array([0.25, 0.0, 0.0, 0.25, 0.0]), energy,
+               energy * 0, energy * 0, np.array([1, 4]), 100.0)  # fmt: skip
+    ex = MissionExecutive(dip, replanner)
+    # on the line at 100 s the plan holds 252.5 Wh
+    assert ex.update(100 * NS, (25.0, 0.0), 222.5, True).new_plan is None  # 30 Wh short
+    assert calls == []
+    upd = ex.update(101 * NS, (25.25, 0.0), 212.0, True)  # 40 Wh short
+    assert upd.new_plan is not None and len(calls) == 1
