@@ -130,8 +130,11 @@ class FieldOperator:
     front wheels opposite ways, the rear wheels held, which swings the free axle about
     its pivot back toward straight, watching the axle yaw in `/joint_states`, and stops
     the wheels inside `centred_rad` or after `turn_timeout_s`. An axle still off
-    centre gets another turn, up to `max_turns`; after them it is jammed and the
-    operator leaves it (nothing more is scripted). Once the rover is autonomous again
+    centre gets another turn, up to `max_turns`; after them, an axle off its limit
+    switch is driven on (autonomy is asked for: the steering controller turns it from
+    there; in session 7's 24 h run three turns left it 5-20 deg off with the switch open,
+    and the rover stood the remaining 42 h), and one still on the switch is jammed and
+    the operator leaves it (nothing more is scripted). Once the rover is autonomous again
     the count starts afresh for the next fault."""
 
     def __init__(self, geometry: RoverGeometry, config: FieldOperatorConfig | None = None) -> None:
@@ -170,17 +173,23 @@ class FieldOperator:
         if self._next_ns is None or t_ns < self._next_ns:
             return []
         if "axle_limit" in autonomy.latched and self._off_centre():
-            if self._turns >= self.cfg.max_turns:
-                self.jammed = True  # nothing more is scripted
+            if self._turns < self.cfg.max_turns:
+                return self._turn(t_ns)
+            if "axle_limit" in autonomy.active:
+                self.jammed = True  # still on its stop: nothing more is scripted
                 self._next_ns = None
                 return []
-            self._turn_since_ns = t_ns
-            self._next_ns = None
-            self._turns += 1
-            self.turns_total += 1
-            return [OperatorCommand(t_ns, wheel_speeds_radps=self._turning_radps())]
+            # off centre but off the switch: the steering controller drives it from here
         self._next_ns = t_ns + round(self.cfg.retry_s * NS_PER_S)
         return [OperatorCommand(t_ns, requested_mode=AutonomyMode.AUTONOMOUS)]
+
+    def _turn(self, t_ns: int) -> list[OperatorCommand]:
+        """Start a turn of the axle toward straight."""
+        self._turn_since_ns = t_ns
+        self._next_ns = None
+        self._turns += 1
+        self.turns_total += 1
+        return [OperatorCommand(t_ns, wheel_speeds_radps=self._turning_radps())]
 
     def _off_centre(self) -> bool:
         return not abs(self._axle_rad) <= self.cfg.centred_rad  # NaN: not seen, try

@@ -70,6 +70,7 @@ from sunsync.datasets.sunlight.table import SunTable
 from sunsync.datasets.terrain import Dem
 from sunsync.heap import heap_trimmer
 from sunsync.localization.fusion import FusedTrajectory
+from sunsync.localization.live_pose import yaw_of
 from sunsync.localization.metrics import ate_rmse_m
 from sunsync.mission_data import MissionData
 from sunsync.navigation.executive import Replanner
@@ -99,6 +100,19 @@ LEAVING_M = 1.0  # farther than the closest approach by this much: leaving
 LOOK_EVERY_S = 30.0  # a rover parked by a fault looks with its cameras this often
 # Freed C heap is handed back to the OS this often (mission time; see `heap_trimmer`)
 TRIM_EVERY_S = 60.0
+# Before a charge the rover turns its fixed panel to the plan's charge heading (TEMPEST
+# parks "facing the candidate heading whose panel normal is closest to the Sun"; the
+# kinematic world sets that yaw outright). Hyperion cannot turn on the spot, so it
+# drives to a point ORIENT_M out from where it stands along that heading, through the
+# navigator, and arrives facing about that way. Assumed: a wait of at least
+# ORIENT_MIN_WAIT_S and a heading ORIENT_TOL_RAD or more off; a long charge is
+# re-checked every ORIENT_EVERY_S (the Sun moves ~15 deg an hour). Without it the
+# rover charged facing wherever it arrived: the 24 h run of session 7 parked at 4-8 W
+# for hours where the plan charged at ~250 W, and emptied the battery.
+ORIENT_M = 6.0
+ORIENT_MIN_WAIT_S = 300.0
+ORIENT_TOL_RAD = math.radians(25.0)
+ORIENT_EVERY_S = 1800.0
 NS_PER_S = 1_000_000_000
 
 
@@ -223,6 +237,8 @@ class PhysicsMission:
         self.last_status_ns = self.loop.world.t_ns
         self.new_plan = False  # set by a replan, read by the leg in progress
         self.end_reason: str | None = None  # why the hook ended the leg in progress
+        self.orienting = False  # the leg in progress turns the panel for a charge
+        self.oriented_ns: int | None = None  # when the last orientation leg began
         self.leg_targets: list[tuple[int, tuple[float, float]]] = []  # (from t_ns, goal)
         self.closest_m = math.inf  # the estimated pose's closest approach to the leg's goal
         self.passed: set[tuple[float, float]] = set()  # nodes passed, not touched
@@ -283,7 +299,9 @@ class PhysicsMission:
                 continue
             target, hold_ns = ex.target(t)
             if hold_ns is not None and hold_ns > t:
-                self._park(min(hold_ns, until_ns), until_ns)
+                if (hold_ns - t) / NS_PER_S >= ORIENT_MIN_WAIT_S and self._orient(t, hold_ns):
+                    continue
+                self._park(min(hold_ns, t + round(ORIENT_EVERY_S * NS_PER_S), until_ns), until_ns)
                 continue
             target = self._beyond_passed(target)
             legs.append(self._leg(target))
@@ -326,6 +344,35 @@ class PhysicsMission:
             "wall_s": round(res.wall_s, 2),
         }
 
+    def _orient(self, t_ns: int, hold_ns: int) -> bool:
+        """Drive the orientation leg (ORIENT_M) when the panel is off the plan's charge
+        heading at the middle of the next ORIENT_EVERY_S of the wait, at most once in that
+        time (a leg that arrives still off does not start the rover circling); whether it
+        drove."""
+        T = self.loop.estimated_T_map_base()
+        recent = (
+            self.oriented_ns is not None and t_ns - self.oriented_ns < ORIENT_EVERY_S * NS_PER_S
+        )
+        if T is None or recent:
+            return False
+        plan = self.onboard.executive.plan
+        mid_ns = (t_ns + min(hold_ns, t_ns + round(ORIENT_EVERY_S * NS_PER_S))) // 2
+        k = int(
+            np.clip(np.searchsorted(plan.t_ns, mid_ns, side="right") - 1, 0, len(plan.t_ns) - 1)
+        )
+        want = float(plan.yaw_rad[k])
+        off = math.remainder(want - yaw_of(T), math.tau)
+        if abs(off) < ORIENT_TOL_RAD:
+            return False
+        x, y = float(T[0, 3]), float(T[1, 3])
+        target = (x + ORIENT_M * math.cos(want), y + ORIENT_M * math.sin(want))
+        self.orienting, self.oriented_ns = True, t_ns
+        try:
+            self._leg(target)
+        finally:
+            self.orienting = False
+        return True
+
     def _hook(self, states: list[WorldState], records: Records) -> LegControl:
         """The robot's processes at one navigation cycle; whether to drive on."""
         if not states:
@@ -338,11 +385,15 @@ class PhysicsMission:
         if self.new_plan:
             return self._end("new_plan")
         target, hold_ns = self.onboard.executive.target(s.t_ns)
-        if hold_ns is not None and hold_ns > s.t_ns:
+        waiting = hold_ns is not None and hold_ns > s.t_ns
+        if self.orienting:
+            if not waiting:
+                return self._end("waypoint")  # the charge is over: on to the next node
+        elif waiting:
             return self._end("wait")  # arrived early: the plan leaves this node later
-        if self._beyond_passed(target) != self.leg_target:
+        elif self._beyond_passed(target) != self.leg_target:
             return self._end("waypoint")  # the executive has moved on to the next node
-        if self._passing():
+        elif self._passing():
             return self._end("passed")
         if self.timeline.held_at(self.mission_s()):
             return self._end("delay")

@@ -99,6 +99,26 @@ def test_a_held_axle_gets_more_turns_then_is_left_and_the_count_resets(
     assert again.wheel_speeds_radps is not None and any(again.wheel_speeds_radps)
 
 
+def test_after_its_turns_an_axle_off_the_switch_is_driven_on(operator: FieldOperator) -> None:
+    # session 7's 24-hour run: the first turn opened the switch, three turns left the
+    # axle 5-20 deg off centre, and the operator called it jammed for the remaining 42 h
+    auto = _tripped()
+    cfg = operator.cfg
+    operator.poll(10 * NS, _joints(10, 45.0), auto)
+    t = 10 + cfg.response_s
+    for k in range(cfg.max_turns):
+        operator.poll(round(t * NS), _joints(t, 30.0), auto)
+        t_out = t + cfg.turn_timeout_s
+        operator.poll(round(t_out * NS), _joints(t_out, 15.0), auto)
+        if k == 0:
+            auto.on_fault(FaultEvent(round((t_out + 1) * NS), RULES["axle_limit"], False))
+        t = t_out + cfg.retry_s
+    (ask,) = operator.poll(round(t * NS), _joints(t, 15.0), auto)
+    assert ask.requested_mode is AutonomyMode.AUTONOMOUS and not operator.jammed
+    auto.request(ask.t_ns, AutonomyMode.AUTONOMOUS)
+    assert auto.motion_allowed
+
+
 def test_a_turn_stopped_short_of_centre_is_followed_by_another(operator: FieldOperator) -> None:
     # the 24-hour run's case: a wheel held by a rock, the turn timed out at 11 deg
     auto = _tripped()

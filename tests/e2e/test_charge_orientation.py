@@ -1,0 +1,55 @@
+"""Before a charge the physics rover turns its fixed panel to the plan's charge heading
+by driving a short leg that way (`PhysicsMission._orient`); the decision on a stand-in
+mission whose leg only records its target."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from sunsync import physics_mission as pm
+from sunsync.physics_mission import ORIENT_EVERY_S, ORIENT_M, PhysicsMission
+
+NS = 1_000_000_000
+
+
+def _mission(rover_yaw_rad: float, charge_yaw_rad: float) -> PhysicsMission:
+    """At (10, 20) facing `rover_yaw_rad`; the plan waits from 0 to 3600 s at
+    `charge_yaw_rad`."""
+    T = np.eye(4)
+    c, s = math.cos(rover_yaw_rad), math.sin(rover_yaw_rad)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:2, 3] = [10.0, 20.0]
+    plan = SimpleNamespace(
+        t_ns=np.array([0, 1200, 2400, 3600]) * NS, yaw_rad=np.full(4, charge_yaw_rad)
+    )
+    m = PhysicsMission.__new__(PhysicsMission)
+    m.loop = SimpleNamespace(estimated_T_map_base=lambda: T)  # type: ignore[assignment]
+    m.onboard = SimpleNamespace(executive=SimpleNamespace(plan=plan))  # type: ignore[assignment]
+    m.orienting, m.oriented_ns = False, None
+    m.legs_driven = []  # type: ignore[attr-defined]
+    m._leg = lambda target: m.legs_driven.append((target, m.orienting)) or {}  # type: ignore[attr-defined,method-assign,func-returns-value]
+    return m
+
+
+def test_a_rover_facing_away_drives_toward_the_charge_heading() -> None:
+    m = _mission(rover_yaw_rad=0.0, charge_yaw_rad=math.radians(90.0))
+    assert m._orient(0, 3600 * NS)
+    ((target, orienting),) = m.legs_driven  # type: ignore[attr-defined]
+    # ORIENT_M north of where it stands, driven as an orientation leg (the hook lets it
+    # run through the wait)
+    assert target == pytest.approx((10.0, 20.0 + ORIENT_M), abs=1e-9)
+    assert orienting and not m.orienting
+    # once per ORIENT_EVERY_S: a leg that arrived still off does not start it circling
+    assert not m._orient(round(ORIENT_EVERY_S * NS) - 1, 3600 * NS)
+    assert m._orient(round(ORIENT_EVERY_S * NS), 3600 * NS)
+
+
+def test_a_rover_near_the_charge_heading_stays_put() -> None:
+    near = pm.ORIENT_TOL_RAD - math.radians(1.0)
+    m = _mission(rover_yaw_rad=math.radians(170.0), charge_yaw_rad=math.radians(170.0) + near)
+    assert not m._orient(0, 3600 * NS)
+    m = _mission(rover_yaw_rad=math.radians(179.0), charge_yaw_rad=math.radians(-179.0))
+    assert not m._orient(0, 3600 * NS)  # 2 deg across the +-180 seam
+    assert m.legs_driven == []  # type: ignore[attr-defined]
