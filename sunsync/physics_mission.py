@@ -103,16 +103,20 @@ TRIM_EVERY_S = 60.0
 # Before a charge the rover turns its fixed panel to the plan's charge heading (TEMPEST
 # parks "facing the candidate heading whose panel normal is closest to the Sun"; the
 # kinematic world sets that yaw outright). Hyperion cannot turn on the spot, so it
-# drives to a point ORIENT_M out from where it stands along that heading, through the
-# navigator, and arrives facing about that way. Assumed: a wait of at least
-# ORIENT_MIN_WAIT_S and a heading ORIENT_TOL_RAD or more off; a long charge is
-# re-checked every ORIENT_EVERY_S (the Sun moves ~15 deg an hour). Without it the
+# drives through the navigator to a point ORIENT_M along that heading beyond where a
+# turn of ORIENT_RADIUS_M toward it would end, and arrives facing about that way.
+# Assumed: a wait of at least ORIENT_MIN_WAIT_S and a heading ORIENT_TOL_RAD or more
+# off; ORIENT_TRIES legs at most in each ORIENT_EVERY_S of a long charge (the Sun moves
+# ~15 deg an hour), so that a rover that cannot line up does not circle. Without it the
 # rover charged facing wherever it arrived: the 24 h run of session 7 parked at 4-8 W
-# for hours where the plan charged at ~250 W, and emptied the battery.
+# for hours where the plan charged at ~250 W, and emptied the battery. A point 6 m out
+# along the heading alone was reached mid-turn, still 130 deg off.
 ORIENT_M = 6.0
+ORIENT_RADIUS_M = 3.5  # one radius of the arc set above the 2.5 m minimum
 ORIENT_MIN_WAIT_S = 300.0
 ORIENT_TOL_RAD = math.radians(25.0)
 ORIENT_EVERY_S = 1800.0
+ORIENT_TRIES = 2
 NS_PER_S = 1_000_000_000
 
 
@@ -190,6 +194,18 @@ class PhysicsRun:
         }
 
 
+def orientation_target(
+    xy_m: tuple[float, float], yaw_rad: float, turn_rad: float
+) -> tuple[float, float]:
+    """Where an orientation leg drives: the end of a turn of `turn_rad` (left +) on
+    ORIENT_RADIUS_M from the pose, then ORIENT_M on along the new heading."""
+    k = math.copysign(1.0 / ORIENT_RADIUS_M, turn_rad)
+    end = yaw_rad + turn_rad
+    x = xy_m[0] + (math.sin(end) - math.sin(yaw_rad)) / k + ORIENT_M * math.cos(end)
+    y = xy_m[1] + (math.cos(yaw_rad) - math.cos(end)) / k + ORIENT_M * math.sin(end)
+    return x, y
+
+
 class PhysicsMission:
     """One mission's plan in one physics world; `run` drives it to the end."""
 
@@ -238,7 +254,8 @@ class PhysicsMission:
         self.new_plan = False  # set by a replan, read by the leg in progress
         self.end_reason: str | None = None  # why the hook ended the leg in progress
         self.orienting = False  # the leg in progress turns the panel for a charge
-        self.oriented_ns: int | None = None  # when the last orientation leg began
+        self.oriented_ns: int | None = None  # when this ORIENT_EVERY_S window began
+        self.orient_tries = 0  # orientation legs in it
         self.leg_targets: list[tuple[int, tuple[float, float]]] = []  # (from t_ns, goal)
         self.closest_m = math.inf  # the estimated pose's closest approach to the leg's goal
         self.passed: set[tuple[float, float]] = set()  # nodes passed, not touched
@@ -345,15 +362,14 @@ class PhysicsMission:
         }
 
     def _orient(self, t_ns: int, hold_ns: int) -> bool:
-        """Drive the orientation leg (ORIENT_M) when the panel is off the plan's charge
-        heading at the middle of the next ORIENT_EVERY_S of the wait, at most once in that
-        time (a leg that arrives still off does not start the rover circling); whether it
-        drove."""
+        """Drive an orientation leg when the panel is off the plan's charge heading at the
+        middle of the next ORIENT_EVERY_S of the wait, at most ORIENT_TRIES in that time;
+        whether it drove."""
         T = self.loop.estimated_T_map_base()
-        recent = (
+        window = (
             self.oriented_ns is not None and t_ns - self.oriented_ns < ORIENT_EVERY_S * NS_PER_S
         )
-        if T is None or recent:
+        if T is None or (window and self.orient_tries >= ORIENT_TRIES):
             return False
         plan = self.onboard.executive.plan
         mid_ns = (t_ns + min(hold_ns, t_ns + round(ORIENT_EVERY_S * NS_PER_S))) // 2
@@ -361,14 +377,17 @@ class PhysicsMission:
             np.clip(np.searchsorted(plan.t_ns, mid_ns, side="right") - 1, 0, len(plan.t_ns) - 1)
         )
         want = float(plan.yaw_rad[k])
-        off = math.remainder(want - yaw_of(T), math.tau)
+        yaw = yaw_of(T)
+        off = math.remainder(want - yaw, math.tau)
         if abs(off) < ORIENT_TOL_RAD:
             return False
-        x, y = float(T[0, 3]), float(T[1, 3])
-        target = (x + ORIENT_M * math.cos(want), y + ORIENT_M * math.sin(want))
-        self.orienting, self.oriented_ns = True, t_ns
+        if not window:
+            self.oriented_ns, self.orient_tries = t_ns, 0
+        self.orient_tries += 1
+        x, y = orientation_target((float(T[0, 3]), float(T[1, 3])), yaw, off)
+        self.orienting = True
         try:
-            self._leg(target)
+            self._leg((x, y))
         finally:
             self.orienting = False
         return True

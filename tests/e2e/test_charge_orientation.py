@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from sunsync import physics_mission as pm
-from sunsync.physics_mission import ORIENT_EVERY_S, ORIENT_M, PhysicsMission
+from sunsync.physics_mission import (
+    ORIENT_EVERY_S,
+    ORIENT_M,
+    ORIENT_RADIUS_M,
+    ORIENT_TRIES,
+    PhysicsMission,
+    orientation_target,
+)
 
 NS = 1_000_000_000
 
@@ -27,23 +34,37 @@ def _mission(rover_yaw_rad: float, charge_yaw_rad: float) -> PhysicsMission:
     m = PhysicsMission.__new__(PhysicsMission)
     m.loop = SimpleNamespace(estimated_T_map_base=lambda: T)  # type: ignore[assignment]
     m.onboard = SimpleNamespace(executive=SimpleNamespace(plan=plan))  # type: ignore[assignment]
-    m.orienting, m.oriented_ns = False, None
+    m.orienting, m.oriented_ns, m.orient_tries = False, None, 0
     m.legs_driven = []  # type: ignore[attr-defined]
     m._leg = lambda target: m.legs_driven.append((target, m.orienting)) or {}  # type: ignore[attr-defined,method-assign,func-returns-value]
     return m
+
+
+def test_the_target_lies_along_the_heading_beyond_the_turn() -> None:
+    # a quarter turn left from facing east on R: the turn ends R east and R north, facing
+    # north; the target is ORIENT_M further north
+    x, y = orientation_target((0.0, 0.0), 0.0, math.pi / 2)
+    assert (x, y) == pytest.approx((ORIENT_RADIUS_M, ORIENT_RADIUS_M + ORIENT_M), abs=1e-9)
+    # a half turn right from facing north: the turn ends 2R east, facing south
+    x, y = orientation_target((1.0, 2.0), math.pi / 2, -math.pi)
+    assert (x, y) == pytest.approx((1.0 + 2 * ORIENT_RADIUS_M, 2.0 - ORIENT_M), abs=1e-9)
 
 
 def test_a_rover_facing_away_drives_toward_the_charge_heading() -> None:
     m = _mission(rover_yaw_rad=0.0, charge_yaw_rad=math.radians(90.0))
     assert m._orient(0, 3600 * NS)
     ((target, orienting),) = m.legs_driven  # type: ignore[attr-defined]
-    # ORIENT_M north of where it stands, driven as an orientation leg (the hook lets it
+    # the target of the quarter turn left, driven as an orientation leg (the hook lets it
     # run through the wait)
-    assert target == pytest.approx((10.0, 20.0 + ORIENT_M), abs=1e-9)
+    expected = orientation_target((10.0, 20.0), 0.0, math.pi / 2)
+    assert target == pytest.approx(expected, abs=1e-9)
     assert orienting and not m.orienting
-    # once per ORIENT_EVERY_S: a leg that arrived still off does not start it circling
+    # ORIENT_TRIES legs per ORIENT_EVERY_S: a rover that cannot line up does not circle
+    for _ in range(ORIENT_TRIES - 1):
+        assert m._orient(NS, 3600 * NS)
     assert not m._orient(round(ORIENT_EVERY_S * NS) - 1, 3600 * NS)
     assert m._orient(round(ORIENT_EVERY_S * NS), 3600 * NS)
+    assert len(m.legs_driven) == ORIENT_TRIES + 1  # type: ignore[attr-defined]
 
 
 def test_a_rover_near_the_charge_heading_stays_put() -> None:
