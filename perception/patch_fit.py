@@ -99,9 +99,9 @@ def _clip_mask(
     min_cell_points: int,
 ) -> NDArray[np.bool_]:
     """Which points (inside the grid) survive one pass of sigma clipping: a point
-    goes when it lies off the other points of its cell and, in a cell too sparse for
-    the old test to have caught it, no other point of its cell or the 8 around it lies
-    within the same tolerance of its height."""
+    goes when it lies off the other points of its cell and, in a cell too sparse for a
+    point to lie clip_sigma off a mean that includes it, no other point of its cell or
+    the 8 around it lies within the same tolerance of its height (`_supported`)."""
     size = rows * cols
     n = np.zeros(size)
     s1 = np.zeros(size)
@@ -129,18 +129,34 @@ def _clip_mask(
         mean = (s1[k] - z[i]) / others
         var = max((s2[k] - z[i] * z[i]) / others - mean**2, 0.0)
         tol = clip_sigma * max(np.sqrt(var), floor_m)
-        if abs(z[i] - mean) <= tol or n[k] > dense:
-            keep[i] = abs(z[i] - mean) <= tol
-            continue
-        r, c = k // cols, k % cols
-        for rr in range(max(r - 1, 0), min(r + 2, rows)):
-            for cc in range(max(c - 1, 0), min(c + 2, cols)):
-                j0 = rr * cols + cc
-                for q in range(start[j0], start[j0 + 1]):
-                    j = order[q]
-                    if j != i and abs(z[j] - z[i]) <= tol:
-                        keep[i] = True
+        keep[i] = abs(z[i] - mean) <= tol
+        if not keep[i] and n[k] <= dense:
+            keep[i] = _supported(z, i, k, rows, cols, order, start, tol)
     return keep
+
+
+@njit(cache=True)
+def _supported(
+    z: FloatArray,
+    i: int,
+    k: int,
+    rows: int,
+    cols: int,
+    order: NDArray[np.int64],
+    start: NDArray[np.int64],
+    tol: float,
+) -> bool:
+    """Whether another point of cell k or the 8 around it lies within tol of point i's
+    height (`order` lists the points cell by cell, cell j's from start[j])."""
+    r, c = k // cols, k % cols
+    for rr in range(max(r - 1, 0), min(r + 2, rows)):
+        for cc in range(max(c - 1, 0), min(c + 2, cols)):
+            j0 = rr * cols + cc
+            for q in range(start[j0], start[j0 + 1]):
+                j = order[q]
+                if j != i and abs(z[j] - z[i]) <= tol:
+                    return True
+    return False
 
 
 def clipped_points(

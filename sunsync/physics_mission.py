@@ -81,6 +81,7 @@ from sunsync.plan_run import PlanningContext
 from sunsync.planning.plan import Plan
 from sunsync.sim.comm import CommLink, CommLinkConfig
 from sunsync.sim.kinematic import TruthLog
+from sunsync.sim.physics_sensors import hold_index
 from sunsync.sim.physics_world import PHYSICS_DT_S, WorldState
 from sunsync.sim.power_truth import PowerSeries, PowerTruth
 
@@ -316,9 +317,10 @@ class PhysicsMission:
                 continue
             target, hold_ns = ex.target(t)
             if hold_ns is not None and hold_ns > t:
-                if (hold_ns - t) / NS_PER_S >= ORIENT_MIN_WAIT_S and self._orient(t, hold_ns):
+                stretch_ns = min(hold_ns, t + round(ORIENT_EVERY_S * NS_PER_S))
+                if (hold_ns - t) / NS_PER_S >= ORIENT_MIN_WAIT_S and self._orient(t, stretch_ns):
                     continue
-                self._park(min(hold_ns, t + round(ORIENT_EVERY_S * NS_PER_S), until_ns), until_ns)
+                self._park(min(stretch_ns, until_ns), until_ns)
                 continue
             target = self._beyond_passed(target)
             legs.append(self._leg(target))
@@ -361,10 +363,10 @@ class PhysicsMission:
             "wall_s": round(res.wall_s, 2),
         }
 
-    def _orient(self, t_ns: int, hold_ns: int) -> bool:
+    def _orient(self, t_ns: int, stretch_ns: int) -> bool:
         """Drive an orientation leg when the panel is off the plan's charge heading at the
-        middle of the next ORIENT_EVERY_S of the wait, at most ORIENT_TRIES in that time;
-        whether it drove."""
+        middle of the wait's stretch from t_ns to stretch_ns (at most ORIENT_EVERY_S), at
+        most ORIENT_TRIES in each ORIENT_EVERY_S; whether it drove."""
         T = self.loop.estimated_T_map_base()
         window = (
             self.oriented_ns is not None and t_ns - self.oriented_ns < ORIENT_EVERY_S * NS_PER_S
@@ -372,11 +374,8 @@ class PhysicsMission:
         if T is None or (window and self.orient_tries >= ORIENT_TRIES):
             return False
         plan = self.onboard.executive.plan
-        mid_ns = (t_ns + min(hold_ns, t_ns + round(ORIENT_EVERY_S * NS_PER_S))) // 2
-        k = int(
-            np.clip(np.searchsorted(plan.t_ns, mid_ns, side="right") - 1, 0, len(plan.t_ns) - 1)
-        )
-        want = float(plan.yaw_rad[k])
+        k = int(hold_index(plan.t_ns, np.array([(t_ns + stretch_ns) // 2]))[0])
+        want = float(plan.yaw_rad[max(k, 0)])
         yaw = yaw_of(T)
         off = math.remainder(want - yaw, math.tau)
         if abs(off) < ORIENT_TOL_RAD:
