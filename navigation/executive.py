@@ -73,6 +73,12 @@ class ExecutiveConfig:
     # on it, where no replan is tried (the 24 h physics run of session 6: late into
     # terrain shadow from 05:30, the battery went from 175 Wh to empty with no replan)
     reserve_guard_wh: float = 25.0
+    # that trigger may replan this soon after a replan that succeeded: a new plan already
+    # that far short lost 50 Wh (the guard and battery_margin_wh) against its own
+    # prediction within minutes, and waiting out min_replan_interval_s on it took the
+    # 24 h physics run of session 7 from 35 Wh short to 98 Wh short and under the
+    # reserve, where no replan is tried (assumed: 5 min, a few plan steps)
+    short_replan_interval_s: float = 300.0
     # replan as if the battery held this much less than measured (assumed): the world's
     # true power differs from the planner's prediction, and a replan from a drained
     # battery plans to the reserve exactly; without the margin no plan, then with none
@@ -220,9 +226,13 @@ class MissionExecutive:
         late = slack_s < -cfg.lateness_s or margin_wh < -cfg.energy_deficit_wh or short
         late = late or self._unreachable  # keep trying
         held = held and not self._unreachable  # stopped by its own fault, not held
+        interval_s = (
+            cfg.short_replan_interval_s
+            if short and not self._unreachable
+            else cfg.min_replan_interval_s
+        )
         spaced = (
-            self._last_replan_ns is None
-            or (t_ns - self._last_replan_ns) / NS_PER_S >= cfg.min_replan_interval_s
+            self._last_replan_ns is None or (t_ns - self._last_replan_ns) / NS_PER_S >= interval_s
         )
         remaining = self.goals_done < self._goal_count
         # TEMPEST plans only from at least the reserve: below it, drive on and wait

@@ -21,6 +21,15 @@ def _plan(t0: int = 0) -> Plan:
                 np.array([1, 4]), 100.0)  # fmt: skip
 
 
+def _dip(t0: int = 0) -> Plan:
+    """_plan's route, its energy dipping to 110 Wh at its first node (reserve 100)."""
+    t = t0 + np.array([0, 400, 700, 1000, 1400]) * NS
+    xy = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 0.0], [100.0, 0.0], [100.0, 100.0]])
+    energy = np.array([300.0, 110.0, 310.0, 330.0, 320.0])
+    return Plan("dip", t, xy, np.zeros(5), np.array([0.25, 0.0, 0.0, 0.25, 0.0]), energy,
+                energy * 0, energy * 0, np.array([1, 4]), 100.0)  # fmt: skip
+
+
 def test_route_merges_waits_and_gives_deadlines() -> None:
     r = Route.of(_plan())
     assert r.xy_m.tolist() == [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]]
@@ -99,14 +108,44 @@ def test_replans_before_the_deficit_would_breach_the_reserve_ahead() -> None:
         calls.append(wh)
         return _plan(t_ns)
 
-    t = np.array([0, 400, 700, 1000, 1400]) * NS
-    xy = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 0.0], [100.0, 0.0], [100.0, 100.0]])
-    energy = np.array([300.0, 110.0, 310.0, 330.0, 320.0])
-    dip = Plan("dip", t, xy, np.zeros(5), np.array([0.25, 0.0, 0.0, 0.25, 0.0]), energy,
-               energy * 0, energy * 0, np.array([1, 4]), 100.0)  # fmt: skip
-    ex = MissionExecutive(dip, replanner)
+    ex = MissionExecutive(_dip(), replanner)
     # on the line at 100 s the plan holds 252.5 Wh
     assert ex.update(100 * NS, (25.0, 0.0), 222.5, True).new_plan is None  # 30 Wh short
     assert calls == []
     upd = ex.update(101 * NS, (25.25, 0.0), 212.0, True)  # 40 Wh short
     assert upd.new_plan is not None and len(calls) == 1
+
+
+def test_a_new_plan_already_short_is_replanned_after_minutes_not_half_an_hour() -> None:
+    """A replan whose plan is 40 Wh short again (the guard's trigger) is replanned once
+    short_replan_interval_s (300 s) has passed, not min_replan_interval_s (1800 s)."""
+    starts = []
+
+    def replanner(xy, t_ns, wh, goal):  # type: ignore[no-untyped-def]
+        starts.append(t_ns // NS)
+        return _dip(t_ns)
+
+    ex = MissionExecutive(_dip(), replanner)
+    assert ex.update(101 * NS, (25.25, 0.0), 212.0, True).new_plan is not None
+    # 100 s into the new plan, on its line at 25 m (252.5 Wh planned), 40 Wh short
+    assert ex.update(201 * NS, (25.0, 0.0), 212.5, True).new_plan is None
+    # 301 s into it at 75 m (157.5 Wh planned), still 40 Wh short: the dip ahead at
+    # 110 Wh would be reached at 70 Wh, past the 25 Wh guard
+    assert ex.update(402 * NS, (75.0, 0.0), 117.5, True).new_plan is not None
+    assert starts == [101, 402]
+
+
+def test_lateness_alone_still_waits_the_full_interval() -> None:
+    """Late but not short of energy: the second replan waits min_replan_interval_s."""
+    starts = []
+
+    def replanner(xy, t_ns, wh, goal):  # type: ignore[no-untyped-def]
+        starts.append(t_ns // NS)
+        return _plan(t_ns - 600 * NS)  # a plan that is 600 s behind from the start
+
+    ex = MissionExecutive(_plan(), replanner, ExecutiveConfig(lateness_s=300.0))
+    ex.update(100 * NS, (1.0, 0.0), 300.0, True)
+    assert ex.update(700 * NS, (2.0, 0.0), 300.0, True).new_plan is not None  # 690 s late
+    assert ex.update(1100 * NS, (30.0, 0.0), 300.0, True).new_plan is None
+    assert ex.update(2600 * NS, (60.0, 0.0), 300.0, True).new_plan is not None
+    assert starts == [700, 2600]
