@@ -107,14 +107,18 @@ TRIM_EVERY_S = 60.0
 # drives through the navigator to a point ORIENT_M along that heading beyond where a
 # turn of ORIENT_RADIUS_M toward it would end, and arrives facing about that way.
 # Assumed: a wait of at least ORIENT_MIN_WAIT_S and a heading ORIENT_TOL_RAD or more
-# off; ORIENT_TRIES legs at most in each ORIENT_EVERY_S of a long charge (the Sun moves
-# ~15 deg an hour), so that a rover that cannot line up does not circle. Without it the
-# rover charged facing wherever it arrived: the 24 h run of session 7 parked at 4-8 W
-# for hours where the plan charged at ~250 W, and emptied the battery. A point 6 m out
-# along the heading alone was reached mid-turn, still 130 deg off.
+# off; ORIENT_TRIES legs at most at one charge node in each ORIENT_EVERY_S of its charge
+# (the Sun moves ~15 deg an hour), so that a rover that cannot line up does not circle.
+# Without it the rover charged facing wherever it arrived: the 24 h run of session 7
+# parked at 4-8 W for hours where the plan charged at ~250 W, and emptied the battery.
+# A point 6 m out along the heading alone was reached mid-turn, still 130 deg off.
+# ORIENT_MIN_WAIT_S is under one plan step: devon-2001's plan makes 24 of its 32 charges
+# in one or two 2 min steps (139 of the 429 Wh it charges); at 300 s the 24 h run of
+# session 8 sat through them facing away from a 6 deg Sun at 3 W, 50 Wh short in 25 min.
+# A turn of ~40 s at ~100 W over the parked load leaves 50 s at ~200 W facing the Sun.
 ORIENT_M = 6.0
 ORIENT_RADIUS_M = 3.5  # one radius of the arc set above the 2.5 m minimum
-ORIENT_MIN_WAIT_S = 300.0
+ORIENT_MIN_WAIT_S = 90.0
 ORIENT_TOL_RAD = math.radians(25.0)
 ORIENT_EVERY_S = 1800.0
 ORIENT_TRIES = 2
@@ -256,6 +260,7 @@ class PhysicsMission:
         self.end_reason: str | None = None  # why the hook ended the leg in progress
         self.orienting = False  # the leg in progress turns the panel for a charge
         self.oriented_ns: int | None = None  # when this ORIENT_EVERY_S window began
+        self.oriented_at: tuple[float, float] | None = None  # at which charge node
         self.orient_tries = 0  # orientation legs in it
         self.leg_targets: list[tuple[int, tuple[float, float]]] = []  # (from t_ns, goal)
         self.closest_m = math.inf  # the estimated pose's closest approach to the leg's goal
@@ -318,7 +323,9 @@ class PhysicsMission:
             target, hold_ns = ex.target(t)
             if hold_ns is not None and hold_ns > t:
                 stretch_ns = min(hold_ns, t + round(ORIENT_EVERY_S * NS_PER_S))
-                if (hold_ns - t) / NS_PER_S >= ORIENT_MIN_WAIT_S and self._orient(t, stretch_ns):
+                if (hold_ns - t) / NS_PER_S >= ORIENT_MIN_WAIT_S and self._orient(
+                    t, stretch_ns, target
+                ):
                     continue
                 self._park(min(stretch_ns, until_ns), until_ns)
                 continue
@@ -363,13 +370,16 @@ class PhysicsMission:
             "wall_s": round(res.wall_s, 2),
         }
 
-    def _orient(self, t_ns: int, stretch_ns: int) -> bool:
+    def _orient(self, t_ns: int, stretch_ns: int, node_xy: tuple[float, float]) -> bool:
         """Drive an orientation leg when the panel is off the plan's charge heading at the
         middle of the wait's stretch from t_ns to stretch_ns (at most ORIENT_EVERY_S), at
-        most ORIENT_TRIES in each ORIENT_EVERY_S; whether it drove."""
+        most ORIENT_TRIES at the charge node `node_xy` in each ORIENT_EVERY_S; whether it
+        drove."""
         T = self.loop.estimated_T_map_base()
         window = (
-            self.oriented_ns is not None and t_ns - self.oriented_ns < ORIENT_EVERY_S * NS_PER_S
+            self.oriented_ns is not None
+            and self.oriented_at == node_xy
+            and t_ns - self.oriented_ns < ORIENT_EVERY_S * NS_PER_S
         )
         if T is None or (window and self.orient_tries >= ORIENT_TRIES):
             return False
@@ -381,7 +391,7 @@ class PhysicsMission:
         if abs(off) < ORIENT_TOL_RAD:
             return False
         if not window:
-            self.oriented_ns, self.orient_tries = t_ns, 0
+            self.oriented_ns, self.oriented_at, self.orient_tries = t_ns, node_xy, 0
         self.orient_tries += 1
         x, y = orientation_target((float(T[0, 3]), float(T[1, 3])), yaw, off)
         self.orienting = True

@@ -19,6 +19,7 @@ from sunsync.physics_mission import (
 )
 
 NS = 1_000_000_000
+NODE = (10.0, 20.0)  # the charge node the stand-in rover waits at
 
 
 def _mission(rover_yaw_rad: float, charge_yaw_rad: float) -> PhysicsMission:
@@ -34,7 +35,7 @@ def _mission(rover_yaw_rad: float, charge_yaw_rad: float) -> PhysicsMission:
     m = PhysicsMission.__new__(PhysicsMission)
     m.loop = SimpleNamespace(estimated_T_map_base=lambda: T)  # type: ignore[assignment]
     m.onboard = SimpleNamespace(executive=SimpleNamespace(plan=plan))  # type: ignore[assignment]
-    m.orienting, m.oriented_ns, m.orient_tries = False, None, 0
+    m.orienting, m.oriented_ns, m.oriented_at, m.orient_tries = False, None, None, 0
     m.legs_driven = []  # type: ignore[attr-defined]
     m._leg = lambda target: m.legs_driven.append((target, m.orienting)) or {}  # type: ignore[attr-defined,method-assign,func-returns-value]
     return m
@@ -52,7 +53,7 @@ def test_the_target_lies_along_the_heading_beyond_the_turn() -> None:
 
 def test_a_rover_facing_away_drives_toward_the_charge_heading() -> None:
     m = _mission(rover_yaw_rad=0.0, charge_yaw_rad=math.radians(90.0))
-    assert m._orient(0, 3600 * NS)
+    assert m._orient(0, 3600 * NS, NODE)
     ((target, orienting),) = m.legs_driven  # type: ignore[attr-defined]
     # the target of the quarter turn left, driven as an orientation leg (the hook lets it
     # run through the wait)
@@ -61,16 +62,27 @@ def test_a_rover_facing_away_drives_toward_the_charge_heading() -> None:
     assert orienting and not m.orienting
     # ORIENT_TRIES legs per ORIENT_EVERY_S: a rover that cannot line up does not circle
     for _ in range(ORIENT_TRIES - 1):
-        assert m._orient(NS, 3600 * NS)
-    assert not m._orient(round(ORIENT_EVERY_S * NS) - 1, 3600 * NS)
-    assert m._orient(round(ORIENT_EVERY_S * NS), 3600 * NS)
+        assert m._orient(NS, 3600 * NS, NODE)
+    assert not m._orient(round(ORIENT_EVERY_S * NS) - 1, 3600 * NS, NODE)
+    assert m._orient(round(ORIENT_EVERY_S * NS), 3600 * NS, NODE)
+    assert len(m.legs_driven) == ORIENT_TRIES + 1  # type: ignore[attr-defined]
+
+
+def test_each_charge_node_has_its_own_tries() -> None:
+    """The next charge node, minutes later, may orient again: the plan makes many short
+    charges a few minutes apart, and the tries only stop circling at one of them."""
+    m = _mission(rover_yaw_rad=0.0, charge_yaw_rad=math.radians(90.0))
+    for _ in range(ORIENT_TRIES):
+        assert m._orient(0, 3600 * NS, NODE)
+    assert not m._orient(NS, 3600 * NS, NODE)
+    assert m._orient(300 * NS, 3600 * NS, (45.0, 20.0))
     assert len(m.legs_driven) == ORIENT_TRIES + 1  # type: ignore[attr-defined]
 
 
 def test_a_rover_near_the_charge_heading_stays_put() -> None:
     near = pm.ORIENT_TOL_RAD - math.radians(1.0)
     m = _mission(rover_yaw_rad=math.radians(170.0), charge_yaw_rad=math.radians(170.0) + near)
-    assert not m._orient(0, 3600 * NS)
+    assert not m._orient(0, 3600 * NS, NODE)
     m = _mission(rover_yaw_rad=math.radians(179.0), charge_yaw_rad=math.radians(-179.0))
-    assert not m._orient(0, 3600 * NS)  # 2 deg across the +-180 seam
+    assert not m._orient(0, 3600 * NS, NODE)  # 2 deg across the +-180 seam
     assert m.legs_driven == []  # type: ignore[attr-defined]
