@@ -21,6 +21,7 @@ it; bullet3 issues 2086, 3319, 4326), so nothing here creates shapes per tile:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -141,6 +142,7 @@ class TileManager:
         self._active: dict[tuple[tuple[int, int], int], int] = {}  # (tile, rock) -> body
         self.rock_of_body: dict[int, tuple[tuple[int, int], int]] = {}
         self._last_rock_xy: tuple[float, float] | None = None
+        self._last_key: tuple[int, int] | None = None  # the tile under the last update
 
     # --- tiles -----------------------------------------------------------------------
 
@@ -152,6 +154,11 @@ class TileManager:
         """Load missing tiles around (x, y), drop far ones and refresh the active
         rocks; True if a tile was loaded or dropped."""
         ki, kj = self.key_of(x_m, y_m)
+        last = self._last_rock_xy
+        near = last is not None and math.hypot(x_m - last[0], y_m - last[1]) <= ROCK_UPDATE_M
+        if near and (ki, kj) == self._last_key:
+            return False  # called every physics step: the same tiles and rocks
+        self._last_key = (ki, kj)
         k = self.spec.load_radius_tiles
         wanted = {(ki + a, kj + b) for a in range(-k, k + 1) for b in range(-k, k + 1)}
         drop = sorted(set(self.tiles) - wanted)
@@ -160,8 +167,7 @@ class TileManager:
             self._drop(key)
         for key in load:
             self._load(key)
-        last = self._last_rock_xy
-        if drop or load or last is None or np.hypot(x_m - last[0], y_m - last[1]) > ROCK_UPDATE_M:
+        if drop or load or not near:
             self._activate_rocks(x_m, y_m)
         return bool(drop or load)
 
