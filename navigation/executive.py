@@ -9,7 +9,11 @@ reserve. An unreachable goal becomes a fault.
 Progress is the rover's projection onto the plan's route, which only moves forward.
 At a point of the route the plan's *latest* time there is the deadline: the slack is
 that minus now (negative: behind), so an on-time rover waiting through a planned
-charge has the rest of the charge as slack.
+charge has the rest of the charge as slack. Until the plan leaves a node the rover counts
+as at it: a rover that cannot turn on the spot drives a few metres to face the Sun for a
+charge, often along the next segment, and progress there would compare its battery with
+the plan's after the charge (the 24 h physics run of session 8: a 50 Wh "deficit" 16 min
+into a charge, and a needless replan).
 """
 
 from __future__ import annotations
@@ -211,6 +215,8 @@ class MissionExecutive:
             m, f = m + 1, 0.0
         self.node = max(self.node, m)
         f = f if m == self.node else 0.0
+        if t_ns < r.leave_ns[self.node]:
+            f = 0.0  # the plan waits at the node, and so does progress (see the docstring)
         done_now = int(np.searchsorted(r.goal_node, self.node, side="right"))
         self.goals_done = max(self.goals_done, self._goal_offset + done_now)
         slack_s = (r.deadline_ns(self.node, f) - t_ns) / NS_PER_S

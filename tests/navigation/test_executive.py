@@ -149,3 +149,16 @@ def test_lateness_alone_still_waits_the_full_interval() -> None:
     assert ex.update(1100 * NS, (30.0, 0.0), 300.0, True).new_plan is None
     assert ex.update(2600 * NS, (60.0, 0.0), 300.0, True).new_plan is not None
     assert starts == [700, 2600]
+
+
+def test_a_charge_manoeuvre_along_the_next_segment_is_still_the_charge() -> None:
+    """At 500 s, 5 m up the segment after the node where the plan charges until 1000 s
+    (a turn to face the Sun): still at the node, so the margin is against the charge's
+    296.7 Wh at 500 s, not the 329.5 Wh the plan holds 5 m along after it."""
+    ex = MissionExecutive(_plan(), None)
+    ex.update(420 * NS, (99.0, 0.0), 291.0, True)
+    st = ex.update(500 * NS, (100.0, 5.0), 297.0, True).status
+    assert st.energy_margin_wh == pytest.approx(297.0 - (290.0 + 20.0 * 100 / 300), abs=0.01)
+    assert st.schedule_slack_s == pytest.approx(500.0)
+    moving = ex.update(1100 * NS, (100.0, 20.0), 330.0, True).status  # the plan has left
+    assert moving.schedule_slack_s == pytest.approx(1080.0 - 1100.0)
