@@ -13,8 +13,12 @@ arrival distance of the node, when the executive moves on, when the rover passed
 the node within PASS_M and is leaving it (the next leg skips it), on a replan (late,
 or short of energy: the next leg follows the new plan), at a delay, or after
 HOLD_PHYSICS_S stopped by a fault or a mode. An early arrival waits until the plan
-leaves the node. A node not reached in MAX_LEG_TRIES legs in a row ends the mission
-as stuck, where the paper's rover would call its operator.
+leaves the node. A route node not reached in MAX_LEG_TRIES legs in a row is given up
+and the next leg drives beyond it: TEMPEST's nodes are the centres of 25 m DEM cells, and
+one can lie where the rover-scale ground is impassable (the 24 h run of session 8 stood
+at 11.6 h before a node on a gully floor whose walls the navigator saw steeper than
+15 deg). A goal not reached so ends the mission as stuck, where the paper's rover would
+call its operator.
 
 The faults that wait for an operator are answered by the field operator
 (`navigation.operator.FieldOperator`, the paper's operations team): it asks for
@@ -91,7 +95,7 @@ Records = list[tuple[str, object]]
 PARK_STEP_S = 60.0  # mission time per parked step while all is well
 HOLD_PHYSICS_S = 20.0  # stopped this long by a fault or a mode: park instead of stepping
 MOVING_MPS = 0.05  # true ground speed above this counts as driving
-MAX_LEG_TRIES = 3  # a node not reached after this many legs in a row ends the mission
+MAX_LEG_TRIES = 3  # a node not reached after this many legs in a row is given up
 # A node the rover came this close to and is leaving again counts as passed, and the
 # next leg drives to the node after it (the kinematic follower's PASS_M, widened: an
 # arc of at least 2.5 m radius cannot always touch a point, and circling back to it
@@ -336,8 +340,11 @@ class PhysicsMission:
             failed = legs[-1]["ended_by"] == "stuck" or self.loop.world.t_ns == t
             tries = {key: tries.get(key, 0) + 1} if failed else {}
             if tries.get(key, 0) >= MAX_LEG_TRIES:
-                outcome = "stuck"
-                break
+                if self._give_up(target):
+                    outcome = "stuck"
+                    break
+                legs[-1]["node_skipped"] = True
+                tries = {}
         self._flush()
         return self._result(outcome, legs)
 
@@ -363,12 +370,23 @@ class PhysicsMission:
             "target_xy_m": [round(target[0], 2), round(target[1], 2)],
             "reached": res.reached or self.end_reason in ("waypoint", "wait", "passed"),
             "ended_by": self.end_reason or ("goal" if res.reached else "stuck"),
+            "node_skipped": False,
             "mission_s": round(res.mission_s, 1),
             "distance_m": round(res.distance_m, 2),
             "bumper_stops": res.bumper_stops,
             "blocked_cycles": res.blocked_cycles,
             "wall_s": round(res.wall_s, 2),
         }
+
+    def _give_up(self, target: tuple[float, float]) -> bool:
+        """After MAX_LEG_TRIES failed legs to `target`: a goal ends the mission (True);
+        an intermediate route node is passed, so that the next leg drives beyond it."""
+        route = self.onboard.executive.route
+        goals = route.xy_m[route.goal_node]
+        if bool(np.any(np.all(np.isclose(goals, target), axis=1))):
+            return True
+        self.passed.add(target)
+        return False
 
     def _orient(self, t_ns: int, stretch_ns: int, node_xy: tuple[float, float]) -> bool:
         """Drive an orientation leg when the panel is off the plan's charge heading at the
