@@ -214,9 +214,9 @@ class MissionExecutive:
         if m + 1 < len(r.xy_m) and math.dist(position_xy_m, r.xy_m[m + 1]) < cfg.arrive_m:
             m, f = m + 1, 0.0
         self.node = max(self.node, m)
-        f = f if m == self.node else 0.0
-        if t_ns < r.leave_ns[self.node]:
-            f = 0.0  # the plan waits at the node, and so does progress (see the docstring)
+        # while the plan waits at the node, so does progress (see the docstring)
+        driving_planned = t_ns >= r.leave_ns[self.node]
+        f = f if m == self.node and driving_planned else 0.0
         done_now = int(np.searchsorted(r.goal_node, self.node, side="right"))
         self.goals_done = max(self.goals_done, self._goal_offset + done_now)
         slack_s = (r.deadline_ns(self.node, f) - t_ns) / NS_PER_S
@@ -224,7 +224,6 @@ class MissionExecutive:
         new_plan, fault = None, None
         if self._moved_xy is None or math.dist(self._moved_xy, position_xy_m) > cfg.moved_m:
             self._moved_xy, self._moved_ns = position_xy_m, t_ns
-        driving_planned = t_ns >= r.leave_ns[self.node]
         held = driving_planned and (t_ns - self._moved_ns) / NS_PER_S > cfg.held_after_s
         short = (
             self._lowest_ahead_wh(t_ns) + margin_wh < self.plan.reserve_wh - cfg.reserve_guard_wh
