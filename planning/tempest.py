@@ -20,8 +20,12 @@ Actions from (c, k, g), all on the 8-connected DEM:
   2 i + 1 < n and in the destination cell after (this cell's shadow applies).
 - **Charge**: park facing the candidate heading (`charge_headings` evenly spaced yaws)
   whose panel normal is closest to the Sun at the charge's middle step, for
-  `charge_steps` steps. **Wait**: the same for a single step, so schedules can be
-  fine-tuned.
+  `charge_steps` steps. **Wait**: one step parked as the rover stands, so schedules
+  can be fine-tuned. The state does not hold the heading, so a Wait counts the diffuse
+  light only: Hyperion cannot turn on the spot, and turning to face the Sun takes a
+  rover that steers by arcs most of a 2-minute step (the physics mission's
+  orientation legs took 40-60 s), so only a Charge turns to face the Sun. The plan keeps
+  the heading it arrived with through a Wait.
 
 Reaching goal g's cell makes the state (goal cell, k, g + 1) at once (arriving costs
 no time). The terminal states are (final goal cell, any k, G) with R = max(final_min,
@@ -203,10 +207,8 @@ class TempestTables:
 
 @dataclass(frozen=True, eq=False)
 class TempestResult:
-    plan: Plan
-    actions: tuple[str, ...]  # per sample: "drive" | "charge"
+    plan: Plan  # with its per-sample actions and required energies
     action_start: NDArray[np.bool_]  # per sample: an action (or the final arrival) starts here
-    required_wh: FloatArray  # per sample: required energy R along the plan
     required_initial_wh: float
     peak_required_wh: float
     start_step: int
@@ -661,6 +663,17 @@ def _replan_full(
 
 # --- extraction ----------------------------------------------------------
 
+ACTION_NAMES = {kern.WAIT: "wait", kern.CHARGE: "charge", kern.DRIVE0: "drive"}
+
+
+def _held_through_waits(yaw_rad: FloatArray, wait: NDArray[np.bool_]) -> FloatArray:
+    """Yaws with each Wait sample holding the yaw before it; Waits that open the plan take
+    the first yaw after them (the rover's heading there is not the planner's to know)."""
+    idx = np.where(wait, 0, np.arange(len(yaw_rad)))
+    first = int(np.argmin(wait)) if not wait.all() else 0
+    idx[: first + 1] = first
+    return yaw_rad[np.maximum.accumulate(idx)]
+
 
 def _extract(
     tab: TempestTables,
@@ -750,7 +763,8 @@ def _extract(
     k_final = int(k)
     sample_t = np.concatenate([steps_t, [k_final]])
     t_ns = layers.t_ns[sample_t]
-    yaw = np.concatenate([cat["yaw"], cat["yaw"][-1:] if n else [0.0]])
+    wait = np.concatenate([cat["code"] == kern.WAIT, [False]])
+    yaw = _held_through_waits(np.concatenate([cat["yaw"], cat["yaw"][-1:] if n else [0.0]]), wait)
     speed = np.concatenate([cat["speed"], [0.0]])
     along = np.concatenate([cat["along"], cat["along"][-1:] if n else [0.0]])
     across = np.concatenate([cat["across"], cat["across"][-1:] if n else [0.0]])
@@ -759,7 +773,7 @@ def _extract(
     lit = np.concatenate([cat["lit"].astype(bool), [lit_final]])
     s = tab.sun.at(t_ns)
     sample = SunSample(
-        s.sun_enu, np.where(lit, s.direct_normal_w_m2, 0.0), s.diffuse_horizontal_w_m2
+        s.sun_enu, np.where(lit & ~wait, s.direct_normal_w_m2, 0.0), s.diffuse_horizontal_w_m2
     )
     power = tab.model.power(sample, yaw, speed, along, across)
     battery = tab.scenario.rover.battery
@@ -787,13 +801,12 @@ def _extract(
         load_w=power.load_w,
         goal_sample=goal_idx,
         reserve_wh=battery.reserve_wh,
+        action=np.array([*(ACTION_NAMES[min(int(c), kern.DRIVE0)] for c in cat["code"]), "charge"]),
+        required_wh=required,
     )
-    actions = (*("drive" if c >= kern.DRIVE0 else "charge" for c in cat["code"]), "charge")
     return TempestResult(
         plan=plan,
-        actions=actions,
         action_start=np.concatenate([cat["sub"] == 0, [True]]),
-        required_wh=required,
         required_initial_wh=float(leg0.R[k0, l0]),
         peak_required_wh=float(leg0.P[k0, l0]),
         start_step=k0,

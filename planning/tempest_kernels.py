@@ -2,8 +2,9 @@
 leg, the forward extraction of its optimal actions, and the forward reachability
 used to explain infeasibility. See `sunsync.planning.tempest` for the formulation.
 
-Action codes: 0 = Wait (1 step at the best heading), 1 = Charge (`charge_steps` at the
-heading best at its middle step), 2 + d * J + j = Drive move d at speed index j.
+Action codes: 0 = Wait (1 step where the rover stands: diffuse light only, since the
+state does not hold the heading), 1 = Charge (`charge_steps` at the heading best at its
+middle step), 2 + d * J + j = Drive move d at speed index j.
 `prm` packs the floats: reserve_wh, capacity_wh, charge_eff, discharge_eff,
 conversion_eff, dt_h, tie_tolerance_wh.
 """
@@ -170,7 +171,9 @@ def evaluate(
             if avoid_shadow and not lf:
                 ok = False
                 break
-            de = step_wh(cnorm[u, h], t, lf, cload, sun, direct_w, diffuse_w, conv, dt_h)
+            de = step_wh(
+                cnorm[u, h], t, lf and code == CHARGE, cload, sun, direct_w, diffuse_w, conv, dt_h
+            )
             r = inverse_step(r, de, reserve, cap, eta_c, eta_d)
             if r == INF:
                 ok = False
@@ -405,7 +408,9 @@ def expand_steps(
                 t = k + i
                 lf = lit[t, u]
                 _put_row(rows, s, t, c, u, u, i, m, h, u, lf)
-                de[s] = step_wh(cnorm[u, h], t, lf, cload, sun, direct_w, diffuse_w, conv, dt_h)
+                de[s] = step_wh(
+                    cnorm[u, h], t, lf and c == CHARGE, cload, sun, direct_w, diffuse_w, conv, dt_h
+                )
                 s += 1
             k += m
         else:
@@ -510,7 +515,17 @@ def relax_forward(
                 ok = False
                 break
             if use_energy:
-                de = step_wh(cnorm[u, h], t, lf, cload, sun, direct_w, diffuse_w, conv, dt_h)
+                de = step_wh(
+                    cnorm[u, h],
+                    t,
+                    lf and code == CHARGE,
+                    cload,
+                    sun,
+                    direct_w,
+                    diffuse_w,
+                    conv,
+                    dt_h,
+                )
                 e = forward_step(e, de, cap, eta_c, eta_d)
                 if e < reserve:
                     ok = False

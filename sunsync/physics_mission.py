@@ -116,10 +116,12 @@ TRIM_EVERY_S = 60.0
 # Without it the rover charged facing wherever it arrived: the 24 h run of session 7
 # parked at 4-8 W for hours where the plan charged at ~250 W, and emptied the battery.
 # A point 6 m out along the heading alone was reached mid-turn, still 130 deg off.
-# ORIENT_MIN_WAIT_S is under one plan step: devon-2001's plan makes 24 of its 32 charges
-# in one or two 2 min steps (139 of the 429 Wh it charges); at 300 s the 24 h run of
-# session 8 sat through them facing away from a 6 deg Sun at 3 W, 50 Wh short in 25 min.
-# A turn of ~40 s at ~100 W over the parked load leaves 50 s at ~200 W facing the Sun.
+# Only a plan's "charge" turns: TEMPEST's one-step Wait counts the diffuse light only and
+# keeps the heading the rover arrived with (a plan without actions has waits only). When
+# TEMPEST's Waits also faced the Sun, devon-2001's plan made 24 of its 32 stops in one or
+# two 2 min steps; the 24 h runs of session 8 spent 40-60 s of each on the turn.
+# ORIENT_MIN_WAIT_S: a turn of ~40 s at ~100 W over the parked load, then 50 s at
+# ~200 W facing the Sun, still gains.
 ORIENT_M = 6.0
 ORIENT_RADIUS_M = 3.5  # one radius of the arc set above the 2.5 m minimum
 ORIENT_MIN_WAIT_S = 90.0
@@ -402,8 +404,10 @@ class PhysicsMission:
         if T is None or (window and self.orient_tries >= ORIENT_TRIES):
             return False
         plan = self.onboard.executive.plan
-        k = int(hold_index(plan.t_ns, np.array([(t_ns + stretch_ns) // 2]))[0])
-        want = float(plan.yaw_rad[max(k, 0)])
+        k = max(int(hold_index(plan.t_ns, np.array([(t_ns + stretch_ns) // 2]))[0]), 0)
+        if plan.actions[k] != "charge":
+            return False
+        want = float(plan.yaw_rad[k])
         yaw = yaw_of(T)
         off = math.remainder(want - yaw, math.tau)
         if abs(off) < ORIENT_TOL_RAD:

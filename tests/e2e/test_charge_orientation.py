@@ -22,15 +22,17 @@ NS = 1_000_000_000
 NODE = (10.0, 20.0)  # the charge node the stand-in rover waits at
 
 
-def _mission(rover_yaw_rad: float, charge_yaw_rad: float) -> PhysicsMission:
-    """At (10, 20) facing `rover_yaw_rad`; the plan waits from 0 to 3600 s at
+def _mission(rover_yaw_rad: float, charge_yaw_rad: float, action: str = "charge") -> PhysicsMission:
+    """At (10, 20) facing `rover_yaw_rad`; the plan stays (`action`) from 0 to 3600 s at
     `charge_yaw_rad`."""
     T = np.eye(4)
     c, s = math.cos(rover_yaw_rad), math.sin(rover_yaw_rad)
     T[:2, :2] = [[c, -s], [s, c]]
     T[:2, 3] = [10.0, 20.0]
     plan = SimpleNamespace(
-        t_ns=np.array([0, 1200, 2400, 3600]) * NS, yaw_rad=np.full(4, charge_yaw_rad)
+        t_ns=np.array([0, 1200, 2400, 3600]) * NS,
+        yaw_rad=np.full(4, charge_yaw_rad),
+        actions=np.full(4, action),
     )
     m = PhysicsMission.__new__(PhysicsMission)
     m.loop = SimpleNamespace(estimated_T_map_base=lambda: T)  # type: ignore[assignment]
@@ -85,4 +87,12 @@ def test_a_rover_near_the_charge_heading_stays_put() -> None:
     assert not m._orient(0, 3600 * NS, NODE)
     m = _mission(rover_yaw_rad=math.radians(179.0), charge_yaw_rad=math.radians(-179.0))
     assert not m._orient(0, 3600 * NS, NODE)  # 2 deg across the +-180 seam
+    assert m.legs_driven == []  # type: ignore[attr-defined]
+
+
+def test_a_wait_does_not_turn() -> None:
+    """TEMPEST's Wait counts the diffuse light only and keeps the arrival heading: the
+    rover stays as it stands, however far its panel is off the Sun."""
+    m = _mission(rover_yaw_rad=0.0, charge_yaw_rad=math.radians(90.0), action="wait")
+    assert not m._orient(0, 3600 * NS, NODE)
     assert m.legs_driven == []  # type: ignore[attr-defined]

@@ -1,5 +1,5 @@
 """A slice of the devon-2001 mission at physics fidelity: TEMPEST's plan, its first
-leg driven by the navigation cycle in the pybullet world, the robot's processes live,
+two legs driven by the navigation cycle in the pybullet world, the robot's processes live,
 power truth integrated, one bag."""
 
 import json
@@ -53,22 +53,22 @@ CONTRACT = {
 @pytest.fixture(scope="module")
 def physics_slice(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
     out = tmp_path_factory.mktemp("physics") / "out"
-    result = run_mission("devon-2001", out, Fidelity.PHYSICS, max_legs=1)
+    result = run_mission("devon-2001", out, Fidelity.PHYSICS, max_legs=2)
     return out, result.summary
 
 
-def test_the_first_leg_reaches_its_waypoint_without_collision(physics_slice) -> None:  # type: ignore[no-untyped-def]
+def test_the_first_legs_reach_their_waypoints_without_collision(physics_slice) -> None:  # type: ignore[no-untyped-def]
     _out, s = physics_slice
     assert s["fidelity"] == "physics"
-    assert s["outcome"] == "slice" and s["legs_driven"] == 1
-    leg = s["legs"][0]
-    assert leg["reached"], leg
-    # the first route node of devon-2001's plan is ~20 m from the start
+    assert s["outcome"] == "slice" and s["legs_driven"] == 2
+    assert all(leg["reached"] for leg in s["legs"]), s["legs"]
+    # devon-2001's plan drives 9 m to its first route node, then 12.5 m north to the next
+    # (each leg may end up to PASS_M short, at the node's arrival distance)
     assert 10.0 < s["distance_m"] < 80.0
     assert isinstance(s["collisions"], int) and s["collisions"] == 0
     # the live fused pose against the true base_link: dGPS at a few cm, 1.5 Hz cycles
     assert 0.0 < s["ate_rmse_m"] < 0.3
-    # Fig. 25 against the leg's goal: a ~20 m leg driven nearly straight at it
+    # Fig. 25 against the legs' goals: short legs driven nearly straight at them
     assert s["heading_error"]["median_abs_deg"] < 20.0, s["heading_error"]
 
 
@@ -83,7 +83,7 @@ def test_summary_has_the_kinematic_fields_with_no_nulls(physics_slice) -> None: 
 
 def test_battery_is_integrated_while_driving(physics_slice) -> None:  # type: ignore[no-untyped-def]
     _out, s = physics_slice
-    # full at the start; driving ~100 s draws the 75 W continuous load plus locomotion while
+    # full at the start; driving ~2 min draws the 75 W continuous load plus locomotion while
     # the fixed panel charges: the energy must move, by well under 1 % of the 350 Wh
     assert s["battery_min_wh"] < s["battery_start_wh"]
     assert abs(s["battery_end_wh"] - s["battery_start_wh"]) < 5.0

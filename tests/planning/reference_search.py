@@ -222,7 +222,7 @@ def reference_search(
                             p = max(p, r)
                         if r < math.inf and _lex_better((r, p), best, tol):
                             best = (r, p)
-                # charge, then wait
+                # charge, then wait (a wait does not turn to the Sun: diffuse light only)
                 for length in (m_steps, 1):
                     if k + length > K:
                         continue
@@ -233,7 +233,8 @@ def reference_search(
                         if avoid and not lit[(t, ij)]:
                             r = math.inf
                             break
-                        r = back(r, charge_wh[t, charge_index[(ij, h)], int(lit[(t, ij)])])
+                        sunlit = int(lit[(t, ij)]) if length == m_steps else 0
+                        r = back(r, charge_wh[t, charge_index[(ij, h)], sunlit])
                         p = max(p, r)
                     if r < math.inf and _lex_better((r, p), best, tol):
                         best = (r, p)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from reference_search import reference_search
 from sunsync.datasets.errors import InfeasiblePlan
+from sunsync.datasets.sunlight.table import SunSample
 from sunsync.datasets.terrain import horn_slope_rad
 from sunsync.planning.tempest import (
     TempestConfig,
@@ -112,9 +113,9 @@ def test_forward_consistency(solved) -> None:  # type: ignore[no-untyped-def]
             r = r - d * bat.charge_efficiency if d > 0 else r - d / bat.discharge_efficiency
             r = max(r, bat.reserve_wh)
             chain.append(r)
-        np.testing.assert_allclose(res.required_wh, chain[::-1], atol=TOL_WH)
-        assert res.required_wh[0] == pytest.approx(res.required_initial_wh, abs=TOL_WH)
-        assert res.required_wh.max() == pytest.approx(res.peak_required_wh, abs=TOL_WH)
+        np.testing.assert_allclose(res.plan.required_wh, chain[::-1], atol=TOL_WH)
+        assert res.plan.required_wh[0] == pytest.approx(res.required_initial_wh, abs=TOL_WH)
+        assert res.plan.required_wh.max() == pytest.approx(res.peak_required_wh, abs=TOL_WH)
         # from a full battery, Plan.energy_wh is that same forward simulation
         e = bat.capacity_wh
         full = [e]
@@ -125,7 +126,7 @@ def test_forward_consistency(solved) -> None:  # type: ignore[no-untyped-def]
             )
             full.append(e)
         np.testing.assert_allclose(plan.energy_wh, full, atol=TOL_WH)
-        assert np.all(plan.energy_wh >= res.required_wh - TOL_WH)
+        assert np.all(plan.energy_wh >= res.plan.required_wh - TOL_WH)
 
 
 def _segment_distance_m(p, a, b) -> float:  # type: ignore[no-untyped-def]
@@ -163,7 +164,7 @@ def test_plans_visit_goals_in_order_and_obey_constraints(solved) -> None:  # typ
             elevation = np.degrees(np.arcsin(inst.sun.at(plan.t_ns).sun_enu[:, 2]))
             driving = plan.speed_mps > 0
             assert np.all(elevation[driving] >= cfg.min_sun_elevation_deg - 1e-9)
-        assert set(res.actions) <= {"drive", "charge"}
+        assert set(res.plan.actions) <= {"drive", "charge", "wait"}
 
 
 def _corridor_instance(**config_changes):  # type: ignore[no-untyped-def]
@@ -184,6 +185,37 @@ def _corridor_instance(**config_changes):  # type: ignore[no-untyped-def]
     sun = hand_sun(45, 60.0, rng)
     sc = small_scenario((0.0, 40.0), [(80.0, 40.0)], 60.0, capacity_wh=60.0)
     return sc, dem, sun, config
+
+
+def _low_sun(sun, k0: int, k1: int):  # type: ignore[no-untyped-def]
+    """The Sun at 3 deg from step k0 to before k1, at 30 deg otherwise."""
+    enu = sun.sun_enu.copy()
+    k = np.arange(len(enu))
+    el = np.where((k >= k0) & (k < k1), np.radians(3.0), np.radians(30.0))
+    az = np.arctan2(enu[:, 1], enu[:, 0])
+    enu = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    return dataclasses.replace(sun, sun_enu=enu)
+
+
+def test_a_wait_keeps_its_heading_and_counts_diffuse_light_only() -> None:
+    """Hyperion cannot turn on the spot, so only a Charge faces the Sun. A Wait holds
+    the heading it arrived with, and its solar input is the diffuse light alone."""
+    # no driving at steps 3-12: the plan drives 3 steps, then waits and charges
+    sc, dem, sun, config = _corridor_instance(min_sun_elevation_deg=10.0)
+    sun = _low_sun(sun, 3, 13)
+    res = plan_tempest(sc, dem, sun, lit_maps((9, 9), sun.t_ns), config)
+    plan = res.plan
+    wait = np.flatnonzero(plan.actions == "wait")
+    assert len(wait) >= 1 and wait.min() > 0 and np.sum(plan.actions == "charge") >= 9
+    np.testing.assert_array_equal(plan.yaw_rad[wait], plan.yaw_rad[wait - 1])
+    # the diffuse light does not depend on the attitude, so any yaw gives it
+    s = sun.at(plan.t_ns[wait])
+    dark = SunSample(s.sun_enu, np.zeros(len(wait)), s.diffuse_horizontal_w_m2)
+    zero = np.zeros(len(wait))
+    diffuse_w = res.tables.model.power(dark, zero, zero, zero, zero).solar_w
+    np.testing.assert_allclose(plan.solar_w[wait], diffuse_w, atol=1e-9)
+    charge = plan.actions == "charge"
+    assert np.all(plan.solar_w[charge][:-1] > diffuse_w.max())  # a charge faces the Sun
 
 
 def test_shadow_avoidance_keeps_out_of_a_shadowed_wall() -> None:
@@ -208,12 +240,7 @@ def test_exclusion_polygon_is_avoided() -> None:
 
 def test_min_sun_elevation_stops_driving_when_the_sun_is_low() -> None:
     sc, dem, sun, config = _corridor_instance()
-    enu = sun.sun_enu.copy()
-    low = np.arange(len(enu)) < 10  # the Sun at 3 deg for the first ten minutes
-    el = np.where(low, np.radians(3.0), np.radians(30.0))
-    az = np.arctan2(enu[:, 1], enu[:, 0])
-    enu = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    sun = dataclasses.replace(sun, sun_enu=enu)
+    sun = _low_sun(sun, 0, 10)  # the Sun at 3 deg for the first ten minutes
     free = plan_tempest(sc, dem, sun, lit_maps((9, 9), sun.t_ns), config)
     limited = plan_tempest(
         sc,
@@ -235,8 +262,10 @@ def test_replan_from_mid_plan_reproduces_the_rest(solved) -> None:  # type: igno
         for s in starts[len(starts) // 3 :: max(1, len(starts) // 3)]:
             g = int(np.searchsorted(plan.goal_sample, s, side="right"))
             again = replan(res, tuple(plan.xy_m[s]), int(plan.t_ns[s]), float(plan.energy_wh[s]), g)
-            assert again.required_initial_wh == pytest.approx(res.required_wh[s], abs=TOL_WH)
-            assert again.peak_required_wh == pytest.approx(res.required_wh[s:].max(), abs=TOL_WH)
+            assert again.required_initial_wh == pytest.approx(res.plan.required_wh[s], abs=TOL_WH)
+            assert again.peak_required_wh == pytest.approx(
+                res.plan.required_wh[s:].max(), abs=TOL_WH
+            )
             np.testing.assert_allclose(
                 again.plan.xy_m[again.plan.goal_sample], plan.xy_m[plan.goal_sample[g:]]
             )
@@ -277,7 +306,7 @@ def test_replan_after_delay_or_off_track_is_feasible_or_clear(solved) -> None:  
 def test_replan_is_refused_with_too_little_energy(solved) -> None:  # type: ignore[no-untyped-def]
     for _seed, res in _feasible(solved):
         s = np.flatnonzero(res.action_start)[0]
-        if res.required_wh[s] > res.plan.reserve_wh + 1.0:
+        if res.plan.required_wh[s] > res.plan.reserve_wh + 1.0:
             with pytest.raises(InfeasiblePlan, match=r"goal 0 .*energy"):
                 replan(res, tuple(res.plan.xy_m[s]), int(res.plan.t_ns[s]), res.plan.reserve_wh, 0)
             return
