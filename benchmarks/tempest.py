@@ -186,6 +186,7 @@ def main() -> None:
         "battery_min_wh": round(float(plan.energy_wh.min()), 3),
         "reserve_wh": bat.reserve_wh,
         "drive_fraction": round(float(np.mean(res.plan.actions == "drive")), 3),
+        **_stops(res.plan.actions[:-1], res.tables.config.dt_s),
         "replan_in_corridor_s_median": round(statistics.median(replan_in), 4),
         "replan_in_corridor_required_wh": round(again.required_initial_wh, 3),
         "replan_in_corridor_expected_wh": round(float(res.plan.required_wh[s]), 3),
@@ -216,6 +217,20 @@ def main() -> None:
                 f"{r['case']:<32} {r['dem_cells']:>9} {r['corridor_cells']:>10} {r['steps']:>6} "
                 f"{r['states']:>11} {r['memory_mb']:>7} {r['prepare_solve_s']:>6}"
             )
+
+
+def _stops(actions: np.ndarray, dt_s: float) -> dict[str, object]:
+    """The plan's stops (runs of charge and wait samples between drives): how many, how
+    many last at most two steps, and their median length in minutes."""
+    stay = np.concatenate([[False], actions != "drive", [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(stay))
+    steps = edges[1::2] - edges[0::2]
+    return {
+        "stops": len(steps),
+        "stops_of_two_steps_or_less": int(np.sum(steps <= 2)),
+        "stop_median_min": round(float(np.median(steps)) * dt_s / 60.0, 1) if len(steps) else None,
+        "wait_steps": int(np.sum(actions == "wait")),
+    }
 
 
 if __name__ == "__main__":
