@@ -76,6 +76,9 @@ class Mission:
     start_window_s: float
     max_slope_rad: float
     final_battery_min_wh: float | None = None  # None: come home full (the capacity)
+    # TEMPEST plans to keep the battery this far above the reserve, for the true world's
+    # departures from the predicted one; a replan that cannot keep it plans to the reserve
+    planning_margin_wh: float = 0.0
     # operator constraints on TEMPEST (section 2.10.1)
     min_sun_elevation_deg: float | None = None  # drive only with the Sun at least this high
     avoid_shadow: bool = False  # never enter a shadowed cell
@@ -280,6 +283,11 @@ def _parse(doc: dict[str, Any], source: str) -> Scenario:
             r.param("mission", "final_battery_min_wh", _positive)
             if r.has("mission", "final_battery_min_wh")
             else None
+        ),
+        planning_margin_wh=(
+            r.param("mission", "planning_margin_wh", _positive)
+            if r.has("mission", "planning_margin_wh")
+            else 0.0
         ),
         min_sun_elevation_deg=(
             r.param("mission", "min_sun_elevation_deg", float)

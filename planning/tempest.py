@@ -121,6 +121,9 @@ class TempestConfig:
       the best pointing);
     - corridor_m 200 m around each leg; max_duration_s 24 h after the last start;
     - final_min_wh None means the battery capacity: come home full (section 3);
+    - reserve_margin_wh: the plan keeps the battery this far above the reserve (a floor of
+      reserve + margin wherever the reserve appears below); the plan's `reserve_wh` stays
+      the battery's own;
     - tie_tolerance_wh 1e-6 Wh: far below any modelled energy, far above rounding;
     - finish_early: among the plans from the chosen start with the optimal (required,
       peak), return one that reaches the final goal earliest. The recursion alone keeps,
@@ -141,6 +144,7 @@ class TempestConfig:
     avoid_shadow: bool = False
     exclusion_polygons_xy_m: tuple[tuple[tuple[float, float], ...], ...] = ()
     final_min_wh: float | None = None
+    reserve_margin_wh: float = 0.0
     tie_tolerance_wh: float = 1e-6
     finish_early: bool = True
 
@@ -254,6 +258,12 @@ def _check_inputs(
     if config.final_min_wh is not None and not 0.0 <= config.final_min_wh <= cap:
         raise TempestConfigError(
             f"final_min_wh {config.final_min_wh} must lie in [0, battery capacity {cap}] Wh"
+        )
+    reserve = scenario.rover.battery.reserve_wh
+    if not 0.0 <= config.reserve_margin_wh <= cap - reserve:
+        raise TempestConfigError(
+            f"reserve_margin_wh {config.reserve_margin_wh} must lie in [0, capacity {cap} - "
+            f"reserve {reserve}] Wh"
         )
     if lighting.shadowed.shape[1:] != dem.shape:
         raise TempestConfigError(
@@ -498,9 +508,10 @@ def prepare(
     )
     polygons = tuple(np.asarray(p, dtype=np.float64) for p in config.exclusion_polygons_xy_m)
     final = battery.capacity_wh if config.final_min_wh is None else config.final_min_wh
+    floor_wh = battery.reserve_wh + config.reserve_margin_wh
     prm = np.array(
         [
-            battery.reserve_wh,
+            floor_wh,
             battery.capacity_wh,
             battery.charge_efficiency,
             battery.discharge_efficiency,
@@ -524,7 +535,7 @@ def prepare(
         horizon_steps=horizon,
         move_steps=move_steps,
         prm=prm,
-        terminal_wh=max(final, battery.reserve_wh),
+        terminal_wh=max(final, floor_wh),
         legs=(),
     )
     m = scenario.mission
@@ -819,6 +830,13 @@ def _extract(
 # --- why a plan is infeasible -------------------------------------------
 
 
+def _floor_words(cfg: TempestConfig, floor_wh: float) -> str:
+    if cfg.reserve_margin_wh == 0.0:
+        return f"{floor_wh:.0f} Wh reserve"
+    margin = cfg.reserve_margin_wh
+    return f"{floor_wh:.0f} Wh floor (reserve {floor_wh - margin:.0f} + margin {margin:.0f})"
+
+
 def _diagnose(tab: TempestTables, legs: list[Leg], g0: int, entry_wh: FloatArray) -> str:
     """Name the first goal that cannot be reached from the entry energies, and why."""
     cfg, dem = tab.config, tab.dem
@@ -883,8 +901,8 @@ def _diagnose(tab: TempestTables, legs: list[Leg], g0: int, entry_wh: FloatArray
         if not np.any(ee > -np.inf):
             return (
                 f"{name} cannot be reached from {src} on energy: every route in time takes the "
-                f"battery below the {reserve:.0f} Wh reserve; move goals, widen the window or "
-                "start with more energy"
+                f"battery below the {_floor_words(cfg, reserve)}; move goals, widen the window "
+                "or start with more energy"
             )
         time_entry, energy_entry = te, ee
     best = float(np.max(energy_entry))

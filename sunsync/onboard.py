@@ -262,13 +262,15 @@ def bounded_replanner(
     horizon (`planning.tempest.replan` on the original search's `result`; for a plan
     read from a file, None, the full search is run once, when first needed). The full
     horizon alone settles the reserve-clip ties by charging to its end (the TEMPEST
-    docstring on finish_early), which would bring the rover home a day late."""
+    docstring on finish_early), which would bring the rover home a day late. A plan that
+    cannot keep `config.reserve_margin_wh` above the reserve is planned to the reserve
+    itself (the same search without the margin)."""
     duration_ns = plan.end_ns - plan.start_ns
     full: list[TempestResult] = [] if result is None else [result]
     sc = ctx.scenario
     m = sc.mission
 
-    def replanner(xy: tuple[float, float], t_ns: int, battery_wh: float, goal: int) -> Plan:
+    def bounded(xy: tuple[float, float], t_ns: int, battery_wh: float, goal: int) -> Plan:
         bound_s = (t_ns + duration_ns - m.start_window_open_ns) / 1e9
         if bound_s < m.start_window_s + config.max_duration_s:
             short = dataclasses.replace(
@@ -283,6 +285,18 @@ def bounded_replanner(
         if not full:
             full.append(plan_tempest(sc, ctx.dem, ctx.sun, ctx.lighting, config))
         return replan(full[0], xy, t_ns, battery_wh, goal).plan
+
+    if config.reserve_margin_wh == 0.0:
+        return bounded
+    to_reserve = bounded_replanner(
+        ctx, plan, dataclasses.replace(config, reserve_margin_wh=0.0), None
+    )
+
+    def replanner(xy: tuple[float, float], t_ns: int, battery_wh: float, goal: int) -> Plan:
+        try:
+            return bounded(xy, t_ns, battery_wh, goal)
+        except InfeasiblePlan:
+            return to_reserve(xy, t_ns, battery_wh, goal)
 
     return replanner
 

@@ -35,6 +35,7 @@ def tempest_config(scenario: Scenario) -> TempestConfig:
     m = scenario.mission
     return TempestConfig(
         final_min_wh=m.final_battery_min_wh,
+        reserve_margin_wh=m.planning_margin_wh,
         min_sun_elevation_deg=m.min_sun_elevation_deg,
         avoid_shadow=m.avoid_shadow,
         exclusion_polygons_xy_m=m.exclusion_polygons_xy_m,

@@ -125,3 +125,33 @@ def random_instance(seed: int) -> Instance:
     shadowed |= rng.random(shadowed.shape) < 0.05
     scenario = small_scenario(pts[0], pts[1:], window_steps * dt_s)
     return Instance(scenario, dem, sun, lit_maps((rows, cols), sun.t_ns, shadowed), config)
+
+
+def corridor_instance(**config_changes):  # type: ignore[no-untyped-def]
+    """A 9 x 9 flat map, start at the west edge, goal at the east edge."""
+    rng = np.random.default_rng(7)
+    dem = flat_dem(9, 9)
+    config = TempestConfig(
+        dt_s=60.0,
+        straight_steps=(1, 2),
+        diagonal_steps=(1, 2),
+        charge_steps=3,
+        charge_headings=8,
+        corridor_m=60.0,
+        max_duration_s=40 * 60.0,
+        final_min_wh=10.0,
+    )
+    config = dataclasses.replace(config, **config_changes)
+    sun = hand_sun(45, 60.0, rng)
+    sc = small_scenario((0.0, 40.0), [(80.0, 40.0)], 60.0, capacity_wh=60.0)
+    return sc, dem, sun, config
+
+
+def low_sun(sun, k0: int, k1: int):  # type: ignore[no-untyped-def]
+    """The Sun at 3 deg from step k0 to before k1, at 30 deg otherwise."""
+    enu = sun.sun_enu.copy()
+    k = np.arange(len(enu))
+    el = np.where((k >= k0) & (k < k1), np.radians(3.0), np.radians(30.0))
+    az = np.arctan2(enu[:, 1], enu[:, 0])
+    enu = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    return dataclasses.replace(sun, sun_enu=enu)

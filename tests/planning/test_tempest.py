@@ -23,9 +23,11 @@ from sunsync.planning.tempest import (
 from tempest_instances import (
     CELL_M,
     T0_NS,
+    corridor_instance,
     flat_dem,
     hand_sun,
     lit_maps,
+    low_sun,
     random_instance,
     small_scenario,
 )
@@ -167,42 +169,12 @@ def test_plans_visit_goals_in_order_and_obey_constraints(solved) -> None:  # typ
         assert set(res.plan.actions) <= {"drive", "charge", "wait"}
 
 
-def _corridor_instance(**config_changes):  # type: ignore[no-untyped-def]
-    """A 9 x 9 flat map, start at the west edge, goal at the east edge."""
-    rng = np.random.default_rng(7)
-    dem = flat_dem(9, 9)
-    config = TempestConfig(
-        dt_s=60.0,
-        straight_steps=(1, 2),
-        diagonal_steps=(1, 2),
-        charge_steps=3,
-        charge_headings=8,
-        corridor_m=60.0,
-        max_duration_s=40 * 60.0,
-        final_min_wh=10.0,
-    )
-    config = dataclasses.replace(config, **config_changes)
-    sun = hand_sun(45, 60.0, rng)
-    sc = small_scenario((0.0, 40.0), [(80.0, 40.0)], 60.0, capacity_wh=60.0)
-    return sc, dem, sun, config
-
-
-def _low_sun(sun, k0: int, k1: int):  # type: ignore[no-untyped-def]
-    """The Sun at 3 deg from step k0 to before k1, at 30 deg otherwise."""
-    enu = sun.sun_enu.copy()
-    k = np.arange(len(enu))
-    el = np.where((k >= k0) & (k < k1), np.radians(3.0), np.radians(30.0))
-    az = np.arctan2(enu[:, 1], enu[:, 0])
-    enu = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    return dataclasses.replace(sun, sun_enu=enu)
-
-
 def test_a_wait_keeps_its_heading_and_counts_diffuse_light_only() -> None:
     """Hyperion cannot turn on the spot, so only a Charge faces the Sun. A Wait holds
     the heading it arrived with, and its solar input is the diffuse light alone."""
     # no driving at steps 3-12: the plan drives 3 steps, then waits and charges
-    sc, dem, sun, config = _corridor_instance(min_sun_elevation_deg=10.0)
-    sun = _low_sun(sun, 3, 13)
+    sc, dem, sun, config = corridor_instance(min_sun_elevation_deg=10.0)
+    sun = low_sun(sun, 3, 13)
     res = plan_tempest(sc, dem, sun, lit_maps((9, 9), sun.t_ns), config)
     plan = res.plan
     wait = np.flatnonzero(plan.actions == "wait")
@@ -218,8 +190,34 @@ def test_a_wait_keeps_its_heading_and_counts_diffuse_light_only() -> None:
     assert np.all(plan.solar_w[charge][:-1] > diffuse_w.max())  # a charge faces the Sun
 
 
+def test_a_reserve_margin_plans_as_a_higher_reserve() -> None:
+    """reserve_margin_wh is the same search as a battery whose reserve is that much higher;
+    the plan still reports the battery's own reserve."""
+    sc, dem, sun, config = corridor_instance()
+    margin_wh = 8.0  # of a 60 Wh battery whose reserve is 5 Wh
+    lit = lit_maps((9, 9), sun.t_ns)
+    kept = plan_tempest(sc, dem, sun, lit, dataclasses.replace(config, reserve_margin_wh=margin_wh))
+    bat = sc.rover.battery
+    raised = dataclasses.replace(
+        sc,
+        rover=dataclasses.replace(
+            sc.rover, battery=dataclasses.replace(bat, reserve_wh=bat.reserve_wh + margin_wh)
+        ),
+    )
+    ref = plan_tempest(raised, dem, sun, lit, config)
+    np.testing.assert_array_equal(kept.plan.actions, ref.plan.actions)
+    np.testing.assert_allclose(kept.plan.energy_wh, ref.plan.energy_wh, atol=TOL_WH)
+    # the floor binds the required energy (17.1 Wh at no margin on this instance)
+    assert kept.required_initial_wh == pytest.approx(ref.required_initial_wh, abs=TOL_WH)
+    assert kept.required_initial_wh > 17.1 + 1.0
+    assert kept.plan.reserve_wh == bat.reserve_wh
+    assert kept.plan.energy_wh.min() >= bat.reserve_wh + margin_wh - TOL_WH
+    with pytest.raises(TempestConfigError, match="reserve_margin_wh"):
+        plan_tempest(sc, dem, sun, lit, dataclasses.replace(config, reserve_margin_wh=60.0))
+
+
 def test_shadow_avoidance_keeps_out_of_a_shadowed_wall() -> None:
-    sc, dem, sun, config = _corridor_instance(avoid_shadow=True)
+    sc, dem, sun, config = corridor_instance(avoid_shadow=True)
     shadowed = np.zeros((len(sun.t_ns), 9, 9), dtype=bool)
     shadowed[:, 1:9, 4] = True  # a shadowed wall across the map with a gap at row 0
     res = plan_tempest(sc, dem, sun, lit_maps((9, 9), sun.t_ns, shadowed), config)
@@ -230,7 +228,7 @@ def test_shadow_avoidance_keeps_out_of_a_shadowed_wall() -> None:
 
 def test_exclusion_polygon_is_avoided() -> None:
     wall = ((35.0, 5.0), (45.0, 5.0), (45.0, 95.0), (35.0, 95.0))
-    sc, dem, sun, config = _corridor_instance(exclusion_polygons_xy_m=(wall,))
+    sc, dem, sun, config = corridor_instance(exclusion_polygons_xy_m=(wall,))
     res = plan_tempest(sc, dem, sun, lit_maps((9, 9), sun.t_ns), config)
     x, y = res.plan.xy_m.T
     inside = (x > 35) & (x < 45) & (y > 5)
@@ -239,8 +237,8 @@ def test_exclusion_polygon_is_avoided() -> None:
 
 
 def test_min_sun_elevation_stops_driving_when_the_sun_is_low() -> None:
-    sc, dem, sun, config = _corridor_instance()
-    sun = _low_sun(sun, 0, 10)  # the Sun at 3 deg for the first ten minutes
+    sc, dem, sun, config = corridor_instance()
+    sun = low_sun(sun, 0, 10)  # the Sun at 3 deg for the first ten minutes
     free = plan_tempest(sc, dem, sun, lit_maps((9, 9), sun.t_ns), config)
     limited = plan_tempest(
         sc,
