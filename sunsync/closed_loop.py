@@ -36,9 +36,10 @@ least 1.5 x that, so that it reverses over ground it has just crossed (the laser
 forward only; backing up blind caused collisions in trials); otherwise it stops
 (speed 0) and keeps perceiving.
 After `stuck_cycles` blocked cycles in a row the drive ends as stuck, where the paper's
-rover would call its operator. D* plans a point in the grown grid, which
-can thread gaps that no arc of at least 2.5 m radius can follow: that is the usual
-way a drive gets stuck.
+rover would call its operator; so does a drive that has come no closer to its goal by
+`no_progress_m` in `no_progress_s` of driving (`navigation.watchdog`). D* plans a point
+in the grown grid, which can thread gaps that no arc of at least 2.5 m radius can
+follow: that is the usual way a drive gets stuck.
 """
 
 from __future__ import annotations
@@ -77,6 +78,7 @@ from sunsync.navigation.control import SteeringCommand, SteeringController
 from sunsync.navigation.course_map import CourseGrid
 from sunsync.navigation.cycle import CYCLE_HZ, Pose2D, navigation_cycle, reverse_for_way_on
 from sunsync.navigation.dstar import DStarLite
+from sunsync.navigation.watchdog import ProgressWatchdog
 from sunsync.perception.bumper import BumperParams, bumper_event
 from sunsync.perception.stereo import StereoPipeline, stereo_rig
 from sunsync.perception.stereo_params import StereoParams
@@ -146,6 +148,11 @@ class ClosedLoopConfig:
     # rover can still creep round an obstacle that closes every longer arc (assumed)
     arc_lengths_m: tuple[float, ...] = (1.5, 3.0, 6.0)
     stuck_cycles: int = 15  # every arc blocked this many cycles in a row: give up (10 s)
+    # not this much closer to the goal in this much driving time: stuck too (a rover
+    # rocking between a reverse and a forward arc; `navigation.watchdog`). 180 s is 54 m
+    # of driving at 0.3 m/s, longer than the detours round rocks seen (assumed)
+    no_progress_m: float = 2.0
+    no_progress_s: float = 180.0
     backup_m: float = 1.0  # straight back when blocked, over ground just driven (assumed)
     backup_max_m: float = 4.0  # the longest reverse looking for a way on (assumed)
     sun_elevation_deg: float = 30.0
@@ -381,6 +388,7 @@ class ClosedLoop:
         reached = False
         tick = 0
         s = s0
+        watchdog = ProgressWatchdog(cfg.no_progress_m, cfg.no_progress_s)
         while s.t_ns - t0 < timeout_ns:
             if s.t_ns >= next_cycle:
                 next_cycle += cycle_ns
@@ -397,6 +405,8 @@ class ClosedLoop:
                     reached = True
                     break
                 if self.blocked_run >= cfg.stuck_cycles:
+                    break
+                if control is LegControl.DRIVE and self._no_progress(watchdog):
                     break
                 if progress is not None:
                     left = float(np.hypot(*(np.asarray(self.goal_xy_m) - s.position_m[:2])))
@@ -418,6 +428,14 @@ class ClosedLoop:
         if hook is not None and pending:
             hook(pending, self.take_outbox())
         return self._result(reached, s, tick_ns)
+
+    def _no_progress(self, watchdog: ProgressWatchdog) -> bool:
+        """One driven cycle for the watchdog, from the estimated pose."""
+        T = self.estimated_T_map_base()
+        if T is None:
+            return False
+        left_m = math.dist((float(T[0, 3]), float(T[1, 3])), self.goal_xy_m)
+        return watchdog.update(left_m, 1.0 / self.cfg.cycle_hz)
 
     def take_outbox(self) -> Records:
         """The records published since the last call (for the robot's other processes)."""

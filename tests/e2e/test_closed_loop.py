@@ -214,3 +214,17 @@ def test_course_grid_clearance_cost_against_a_slow_reference() -> None:
         want[r, c] += 3.0 * max(0.0, 1.0 - d_m / 1.0)
     assert np.array_equal(np.isinf(got), np.isinf(want))  # clearance never makes walls
     assert np.allclose(got[np.isfinite(got)], want[np.isfinite(want)], rtol=0, atol=1e-9)
+
+
+def test_a_leg_that_does_not_close_on_its_goal_ends_as_stuck() -> None:
+    """The progress watchdog is wired to the leg: asked for a 50 m gain in 5 s of driving,
+    which 0.3 m/s cannot give, a clear 16 m leg ends unreached after ~5 s (its timeout is
+    220 s)."""
+    sc = load_scenario("devon-2001")
+    sx, sy = sc.mission.start_xy_m
+    cfg = ClosedLoopConfig(no_progress_m=50.0, no_progress_s=5.0)
+    result = run_closed_loop(sc, 11, (sx, sy), 0.0, (sx + 16.0, sy), cfg)
+    assert not result.reached
+    # 5 s of 1.5 Hz cycles after the mark, which waits for the first fused pose (measured:
+    # 6.7 s in all); at most 4 cycles more, far from the timeout
+    assert 5.0 <= result.mission_s <= 5.0 + 4 * (1 / 1.5)
