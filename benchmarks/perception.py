@@ -106,8 +106,8 @@ def frame_poses(n: int, rng: np.random.Generator) -> list[tuple[float, float, fl
 
 
 def truth_grids(scene: Scene, grid: object) -> tuple[np.ndarray, np.ndarray]:
-    """Per grid cell, for the patch centred on it: true slope (rad; the patch plane fit
-    on the true ground, 5 cm samples), true obstacle height (m; the highest rock
+    """Per grid cell, for the patch centred on it: true slope (rad; the slope patch's
+    plane fit on the true ground, 5 cm samples), true obstacle height (m; the highest rock
     surface above the ground inside the patch, by vertical rays)."""
     from sunsync.perception.patch_fit import patch_metrics
 
@@ -120,7 +120,11 @@ def truth_grids(scene: Scene, grid: object) -> tuple[np.ndarray, np.ndarray]:
     ground = scene.dem.elevation_at(x, y)
     ok = np.isfinite(ground)
     truth = patch_metrics(
-        np.column_stack([lx[ok], ly[ok], ground[ok]]), grid.shape, p.cell_m, p.patch_cells
+        np.column_stack([lx[ok], ly[ok], ground[ok]]),
+        grid.shape,
+        p.cell_m,
+        p.patch_cells,
+        slope_patch_cells=p.slope_patch_cells,
     )
     origins = np.column_stack([x, y, np.full_like(x, 50.0)])
     hits = scene.world.cast(origins, np.array([0.0, 0.0, -1.0]))

@@ -7,11 +7,15 @@ least-squares plane z = a x + b y + c of a patch follows in closed form from its
 centred moments, and with it:
 
 - slope: the steepest pitch or roll a vehicle on the plane could meet, atan |grad z|
-  (with the heading free, both are bounded by the plane's tilt);
+  (with the heading free, both are bounded by the plane's tilt), optionally of the
+  plane fitted over a larger, rover-sized patch;
 - roughness: the plane fit's chi-squared residual, sum r^2, reported as the RMS
   residual sqrt(sum r^2 / (n - 3)) in metres;
 - step: the discontinuity metric, the variance of the points' heights in each cell,
-  reported as the largest standard deviation over the patch's cells (metres);
+  reported as the largest standard deviation over the patch's cells (metres). A step
+  that lies on a cell boundary leaves two flat cells: only the roughness sees it (a
+  second grid shifted by half a cell saw it, but doubled the cells that noise can
+  raise: benchmarks/perception's false_impassable went from 0.0007 to 0.0075);
 - evenness: the fraction of the patch's cells holding at least one point;
 - height: the plane's height at the cell centre (for display and the fused map).
 
@@ -22,6 +26,7 @@ corner), so cell (r, c) spans [c, c + 1) x [r, r + 1) cells.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -233,23 +238,29 @@ def box_sum(a: FloatArray, k: int) -> FloatArray:
     return _box_sum_3d(flat, k).reshape(arr.shape)
 
 
-def patch_metrics(
-    local_xyz_m: FloatArray,
-    shape: tuple[int, int],
-    cell_m: float,
-    patch_cells: int,
-    min_points: int = 10,
-    min_cell_points: int = 3,
-    clip_sigma: float | None = None,
-) -> PatchMetrics:
-    """Plane-fit metrics for the patch of `patch_cells` x `patch_cells` cells (odd)
-    centred on every cell of a `shape` grid; with `clip_sigma`, on the points that
-    survive `clipped_points`."""
-    if clip_sigma is not None:
-        local_xyz_m = clipped_points(local_xyz_m, shape, cell_m, clip_sigma, 0.02, min_cell_points)
-    m = cell_moments(local_xyz_m, shape, cell_m)
-    n_cell = m[0]
-    p = box_sum(m, patch_cells)
+def _cell_std(m: FloatArray, min_cell_points: int) -> FloatArray:
+    """The standard deviation of the points' heights in each cell of (10, R, W) cell
+    moments; 0 in a cell of fewer than min_cell_points."""
+    ok = m[0] >= min_cell_points
+    nc = np.where(ok, m[0], 1.0)
+    return np.where(ok, np.sqrt(np.maximum(m[9] / nc - (m[3] / nc) ** 2, 0.0)), 0.0)
+
+
+class _Plane(NamedTuple):
+    """Each patch's least-squares plane z = a x + b y + c about its mean point."""
+
+    n: FloatArray  # points
+    ok: NDArray[np.bool_]  # min_points (at least 3), spread both ways, not on one line
+    mx: FloatArray
+    my: FloatArray
+    mz: FloatArray
+    a: FloatArray
+    b: FloatArray
+    ssr: FloatArray  # sum of squared residuals
+
+
+def _plane_fit(p: FloatArray, min_points: int, cell_m: float) -> _Plane:
+    """The planes of the patches from their (10, R, W) moment sums, in closed form."""
     n = p[0]
     ok = n >= max(min_points, 3)
     nn = np.where(ok, n, 1.0)
@@ -263,23 +274,45 @@ def patch_metrics(
     det = sxx * syy - sxy * sxy
     half_tr = 0.5 * (sxx + syy)
     lam_min = half_tr - np.sqrt(np.maximum(half_tr * half_tr - det, 0.0))
-    ok &= lam_min / nn > (0.05 * cell_m) ** 2  # spread both ways, not all on one line
+    ok &= lam_min / nn > (0.05 * cell_m) ** 2
     det = np.where(ok, det, 1.0)
     a = (syy * sxz - sxy * syz) / det
     b = (sxx * syz - sxy * sxz) / det
     ssr = np.maximum(szz - a * sxz - b * syz, 0.0)
+    return _Plane(n, ok, mx, my, mz, a, b, ssr)
+
+
+def patch_metrics(
+    local_xyz_m: FloatArray,
+    shape: tuple[int, int],
+    cell_m: float,
+    patch_cells: int,
+    min_points: int = 10,
+    min_cell_points: int = 3,
+    clip_sigma: float | None = None,
+    slope_patch_cells: int | None = None,
+) -> PatchMetrics:
+    """Plane-fit metrics for the patch of `patch_cells` x `patch_cells` cells (odd)
+    centred on every cell of a `shape` grid; with `clip_sigma`, on the points that
+    survive `clipped_points`. With `slope_patch_cells` (odd) the slope is that of the
+    plane fitted over that larger patch (where the small one has a fit)."""
+    if clip_sigma is not None:
+        local_xyz_m = clipped_points(local_xyz_m, shape, cell_m, clip_sigma, 0.02, min_cell_points)
+    m = cell_moments(local_xyz_m, shape, cell_m)
+    n_cell = m[0]
+    n, ok, mx, my, mz, a, b, ssr = _plane_fit(box_sum(m, patch_cells), min_points, cell_m)
+    nn = np.where(ok, n, 1.0)
     slope = np.arctan(np.hypot(a, b))
+    if slope_patch_cells is not None and slope_patch_cells != patch_cells:
+        wide = _plane_fit(box_sum(m, slope_patch_cells), min_points, cell_m)
+        slope = np.where(wide.ok, np.arctan(np.hypot(wide.a, wide.b)), slope)
     rows, cols = shape
     xc = (np.arange(cols) + 0.5)[None, :] * cell_m
     yc = (np.arange(rows) + 0.5)[:, None] * cell_m
     height = mz + a * (xc - mx) + b * (yc - my)
     rough = np.sqrt(ssr / np.maximum(nn - 3.0, 1.0))
 
-    cell_ok = n_cell >= min_cell_points
-    nc = np.where(cell_ok, n_cell, 1.0)
-    cell_var = np.maximum(m[9] / nc - (m[3] / nc) ** 2, 0.0)
-    cell_std = np.where(cell_ok, np.sqrt(cell_var), 0.0)
-    step = maximum_filter(cell_std, size=patch_cells, mode="constant", cval=0.0)
+    step = maximum_filter(_cell_std(m, min_cell_points), size=patch_cells, mode="constant")
     evenness = box_sum((n_cell > 0).astype(np.float64), patch_cells) / patch_cells**2
 
     nan = np.nan

@@ -7,8 +7,9 @@ as the height standard deviation a 20 cm step leaves in a cell: between h / sqrt
 for a vertical face seen edge-on and h / 2 for two levels, taken as 0.4 h; an RMS
 roughness limit) and traversability is the worst of the three: 0 is flat, >= 1 is
 impassable. Certainty is min(1, points / full_certainty_points) x evenness (the fraction of the
-patch's cells that hold points). Frames fuse per cell, each metric weighted by
-certainty; certainty combines as 1 - (1 - c_old)(1 - c_new). Unseen cells are
+patch's cells that hold points). Frames fuse per cell, each metric a mean weighted by
+certainty over at most `fusion_max_weight` of certainty; certainty combines as
+1 - (1 - c_old)(1 - c_new). Unseen cells are
 optimistic (section 2.9): traversable, certainty 0.
 
 Exports: cost and certainty arrays for the navigator (cost >= min_cost, inf where
@@ -50,6 +51,13 @@ class TraversabilityParams:
 
     cell_m: float = 0.25
     patch_m: float = 1.25
+    # the slope's plane is fitted over a rover-sized patch (section 2.9.1: "the steepest
+    # of the pitch or roll the vehicle would encounter", in "rover sized patches"; 2.0 m,
+    # Hyperion's wheelbase, is 9 cells). On 1.25 m patches, stereo noise and 10-20 cm
+    # rocks tilted the plane past 15 deg on devon-2001's 11-13 deg slopes near (-845, 375):
+    # 168 of a leg's 202 impassable cells were slope walls where the true 1.25 m slope
+    # was 12.4 deg (median); the true 2.25 m slope there never reaches 15 deg
+    slope_patch_m: float = 2.0
     size_m: float = 24.0
     max_slope_rad: float = math.radians(15.0)  # section 2.9.1
     max_step_m: float = 0.20  # section 2.1: surmounts obstacles up to 20 cm
@@ -66,10 +74,23 @@ class TraversabilityParams:
     full_certainty_points: int = 150
     min_cost: float = 1.0
     cost_per_traversability: float = 4.0
+    # frames fuse as a certainty-weighted mean over at most this many full-certainty
+    # frames' weight (~13 s of 1.5 Hz cycles, 4 m of driving), so that a changed cell
+    # is still relearnt. Weighing the fused value by its certainty (at most 1) against
+    # each new frame made the map a running mean of the last two frames: on devon-2001
+    # near (-843, 395), 3.7 % of the seen cells of a 25 m drive at 320 x 240 were
+    # impassable, 3 % with no rock of 20 cm in their patch; at 20, 1.9 % and the same
+    # recall of the patches that hold one (assumed, measured in session 10)
+    fusion_max_weight: float = 20.0
 
     @property
     def patch_cells(self) -> int:
         k = max(1, round(self.patch_m / self.cell_m))
+        return k if k % 2 == 1 else k + 1
+
+    @property
+    def slope_patch_cells(self) -> int:
+        k = max(1, round(self.slope_patch_m / self.cell_m))
         return k if k % 2 == 1 else k + 1
 
     @property
@@ -81,6 +102,12 @@ def validated_params(p: TraversabilityParams) -> TraversabilityParams:
     checks = [
         (p.cell_m > 0, "cell_m", p.cell_m, "use a positive cell size in metres"),
         (p.patch_m >= p.cell_m, "patch_m", p.patch_m, f"use at least cell_m = {p.cell_m}"),
+        (
+            p.slope_patch_m >= p.patch_m,
+            "slope_patch_m",
+            p.slope_patch_m,
+            f"use at least patch_m = {p.patch_m}",
+        ),
         (p.size_m >= 2 * p.patch_m, "size_m", p.size_m, "use at least two patches across"),
         (0 < p.max_slope_rad < math.pi / 2, "max_slope_rad", p.max_slope_rad, "use 0..pi/2"),
         (p.max_step_m > 0, "max_step_m", p.max_step_m, "use a positive height"),
@@ -95,6 +122,7 @@ def validated_params(p: TraversabilityParams) -> TraversabilityParams:
         (p.min_points >= 3, "min_points", p.min_points, "a plane needs at least 3 points"),
         (p.clip_sigma > 0, "clip_sigma", p.clip_sigma, "use a positive number of sigmas"),
         (p.full_certainty_points >= 1, "full_certainty_points", p.full_certainty_points, ">= 1"),
+        (p.fusion_max_weight >= 1, "fusion_max_weight", p.fusion_max_weight, "use >= 1 frame"),
         (p.min_cost > 0, "min_cost", p.min_cost, "the navigator needs a positive minimum"),
     ]
     for ok, name, value, fix in checks:
@@ -132,6 +160,7 @@ class TraversabilityMap:
         self.shape = (n, n)
         self.origin_xy_m = self._origin_for(centre_xy_m)
         self.certainty = np.zeros(self.shape)
+        self.weight = np.zeros(self.shape)  # the fused metrics' summed certainty, capped
         self.slope_rad = np.zeros(self.shape)
         self.roughness_m = np.zeros(self.shape)
         self.step_m = np.zeros(self.shape)
@@ -151,7 +180,7 @@ class TraversabilityMap:
         dr = round((new[1] - self.origin_xy_m[1]) / self.params.cell_m)
         if dc == 0 and dr == 0:
             return
-        for name in ("certainty", "slope_rad", "roughness_m", "step_m", "height_m"):
+        for name in ("certainty", "weight", "slope_rad", "roughness_m", "step_m", "height_m"):
             setattr(self, name, _shifted(getattr(self, name), dr, dc))
         self.origin_xy_m = new
 
@@ -172,6 +201,7 @@ class TraversabilityMap:
             p.min_points,
             p.min_cell_points,
             p.clip_sigma,
+            p.slope_patch_cells,
         )
 
     def update(self, points_map_m: FloatArray) -> PatchMetrics:
@@ -179,9 +209,10 @@ class TraversabilityMap:
         m = self.frame_metrics(points_map_m)
         c_new = frame_certainty(m, self.params)
         seen = c_new > 0
-        w_old = np.where(seen, self.certainty, 1.0)
+        w_old = np.where(seen, self.weight, 1.0)
         w_new = np.where(seen, c_new, 0.0)
         total = w_old + w_new
+        self.weight = np.minimum(np.where(seen, total, self.weight), self.params.fusion_max_weight)
         for name, value in (
             ("slope_rad", m.slope_rad),
             ("roughness_m", m.roughness_m),

@@ -9,39 +9,66 @@ from sunsync.perception.patch_fit import box_sum, clipped_points, patch_metrics
 CELL_M = 0.25
 
 
-def slow_patch_metrics(pts: np.ndarray, shape: tuple[int, int], k: int, min_points: int) -> dict:
-    """Per patch: gather its points, fit z = a x + b y + c with lstsq, report slope,
-    RMS residual, and the largest per-cell height std (cells with >= 3 points)."""
+def _cell_stds(pts: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Per cell: the height std of its points (0 under 3 points)."""
     rows, cols = shape
     ci = np.floor(pts[:, 0] / CELL_M).astype(int)
     ri = np.floor(pts[:, 1] / CELL_M).astype(int)
+    out = np.zeros(shape)
+    for r in range(rows):
+        for c in range(cols):
+            z = pts[(ri == r) & (ci == c), 2]
+            out[r, c] = np.std(z) if len(z) >= 3 else 0.0
+    return out
+
+
+def slow_patch_metrics(
+    pts: np.ndarray, shape: tuple[int, int], k: int, min_points: int, k_slope: int | None
+) -> dict:
+    """Per patch: gather its points, fit z = a x + b y + c with lstsq, report slope (of
+    the fit over the k_slope patch when given), RMS residual, and the largest per-cell
+    height std over the patch (cells with >= 3 points)."""
+    rows, cols = shape
+    stds = _cell_stds(pts, shape)
+    inside = (pts[:, 0] >= 0) & (pts[:, 0] < cols * CELL_M)
+    inside &= (pts[:, 1] >= 0) & (pts[:, 1] < rows * CELL_M)
+    pts = pts[inside]
+    ci = np.floor(pts[:, 0] / CELL_M).astype(int)
+    ri = np.floor(pts[:, 1] / CELL_M).astype(int)
     out = {k_: np.full(shape, np.nan) for k_ in ("slope", "rough", "step", "even", "height")}
+
+    def fit(r: int, c: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        h = size // 2
+        win = (np.abs(ri - r) <= h) & (np.abs(ci - c) <= h)
+        p = pts[win]
+        if len(p) < min_points:
+            return None
+        a_mat = np.column_stack([p[:, 0], p[:, 1], np.ones(len(p))])
+        coef, *_ = np.linalg.lstsq(a_mat, p[:, 2], rcond=None)
+        return coef, p[:, 2] - a_mat @ coef, win
+
     h = k // 2
     for r in range(rows):
         for c in range(cols):
             win = (np.abs(ri - r) <= h) & (np.abs(ci - c) <= h)
             cells = {(a, b) for a, b in zip(ri[win], ci[win], strict=True)}
             out["even"][r, c] = len(cells) / k**2
-            p = pts[win]
-            if len(p) < min_points:
+            small = fit(r, c, k)
+            if small is None:
                 continue
-            a_mat = np.column_stack([p[:, 0], p[:, 1], np.ones(len(p))])
-            coef, *_ = np.linalg.lstsq(a_mat, p[:, 2], rcond=None)
-            res = p[:, 2] - a_mat @ coef
-            out["slope"][r, c] = np.arctan(np.hypot(coef[0], coef[1]))
+            coef, res, _ = small
+            wide = fit(r, c, k_slope) if k_slope is not None else None
+            grad = (wide[0] if wide is not None else coef)[:2]
+            out["slope"][r, c] = np.arctan(np.hypot(*grad))
             out["height"][r, c] = coef @ [(c + 0.5) * CELL_M, (r + 0.5) * CELL_M, 1.0]
-            out["rough"][r, c] = np.sqrt(np.sum(res**2) / (len(p) - 3))
-            stds = [
-                np.std(pts[(ri == a) & (ci == b), 2])
-                for a, b in cells
-                if ((ri == a) & (ci == b)).sum() >= 3
-            ]
-            out["step"][r, c] = max(stds, default=0.0)
+            out["rough"][r, c] = np.sqrt(np.sum(res**2) / (len(res) - 3))
+            r0, c0 = max(r - h, 0), max(c - h, 0)
+            out["step"][r, c] = stds[r0 : r + h + 1, c0 : c + h + 1].max()
     return out
 
 
-@pytest.mark.parametrize("k", [1, 3, 5])
-def test_vectorised_fit_matches_slow_reference(k: int) -> None:
+@pytest.mark.parametrize(("k", "k_slope"), [(1, None), (3, None), (5, None), (3, 5)])
+def test_vectorised_fit_matches_slow_reference(k: int, k_slope: int | None) -> None:
     rng = np.random.default_rng(7)
     shape = (6, 8)
     n = 600
@@ -49,9 +76,10 @@ def test_vectorised_fit_matches_slow_reference(k: int) -> None:
     y = rng.uniform(-0.1, shape[0] * CELL_M + 0.1, n)
     z = 0.3 * x - 0.1 * y + 0.05 * rng.standard_normal(n) + 0.2 * (x > 1.0)
     pts = np.column_stack([x, y, z])
-    inside = (x >= 0) & (x < shape[1] * CELL_M) & (y >= 0) & (y < shape[0] * CELL_M)
-    fast = patch_metrics(pts, shape, CELL_M, k, min_points=5, min_cell_points=3)
-    slow = slow_patch_metrics(pts[inside], shape, k, min_points=5)
+    fast = patch_metrics(
+        pts, shape, CELL_M, k, min_points=5, min_cell_points=3, slope_patch_cells=k_slope
+    )
+    slow = slow_patch_metrics(pts, shape, k, min_points=5, k_slope=k_slope)
     # closed-form normal equations vs lstsq in float64: agreement to ~1e-9
     np.testing.assert_allclose(fast.slope_rad, slow["slope"], atol=1e-9, equal_nan=True)
     np.testing.assert_allclose(fast.roughness_m, slow["rough"], atol=1e-9, equal_nan=True)

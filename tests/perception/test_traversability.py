@@ -47,7 +47,9 @@ def test_slope_classified_and_measured(slope_deg: float, impassable: bool) -> No
 @pytest.mark.parametrize(("height_m", "impassable"), [(0.10, False), (0.30, True)])
 def test_step_discontinuity(height_m: float, impassable: bool) -> None:
     pts = ground(np.random.default_rng(1))
-    pts[pts[:, 0] > 0.0, 2] += height_m  # a step along x = 0
+    # a step through the middle of a row of cells (x = 0.125; one on a cell boundary
+    # leaves two flat cells, which only the roughness sees: patch_fit)
+    pts[pts[:, 0] > 0.125, 2] += height_m
     m = TraversabilityMap(P, (0.0, 0.0))
     m.update(pts)
     xx, yy = m.cell_centres_xy_m()
@@ -93,6 +95,34 @@ def test_fusion_weights_by_certainty() -> None:
     np.testing.assert_allclose(m.slope_rad[inner], expected[inner], atol=0.01)
     assert (m.slope_rad[inner] < math.radians(5.0)).all()
     np.testing.assert_allclose(m.certainty, 1 - (1 - c1) * (1 - c2), atol=1e-12)
+
+
+def test_fusion_averages_frames_up_to_its_cap_then_forgets() -> None:
+    """Each frame weighs its certainty against the frames before it, up to
+    fusion_max_weight of them: one 30 deg frame after ten flat ones (a mismatched
+    frame) stays passable, where a running mean that weighs old and new alike would have
+    read 15 deg; and after 40 flat frames, 20 frames at 30 deg (the ground changed)
+    turn it impassable, where the uncapped mean would still read 10 deg."""
+    rng = np.random.default_rng(12)
+    flat = ground(rng, 0.0, n=8000)
+    steep = ground(rng, 30.0, n=8000)
+    m = TraversabilityMap(P, (0.0, 0.0))
+    for _ in range(10):
+        m.update(flat)
+    m.update(steep)
+    inner = centre_cells(m, 1.0)
+    # full-certainty frames: 30 deg x 1 / 11 of the weight
+    np.testing.assert_allclose(np.degrees(m.slope_rad[inner]), 30.0 / 11.0, atol=0.3)
+    assert not m.impassable[inner].any()
+    m = TraversabilityMap(P, (0.0, 0.0))
+    for _ in range(40):
+        m.update(flat)
+    for _ in range(20):
+        m.update(steep)
+    w = P.fusion_max_weight  # 30 deg x (1 - (w / (w + 1))^20)
+    expected_deg = 30.0 * (1.0 - (w / (w + 1.0)) ** 20)
+    np.testing.assert_allclose(np.degrees(m.slope_rad[inner]), expected_deg, atol=0.3)
+    assert m.impassable[inner].all()
 
 
 def test_recentre_rolls_and_clears() -> None:
@@ -158,7 +188,7 @@ def test_sigma_clipping_drops_floating_mismatches_but_keeps_steps() -> None:
     assert raw.impassable[inner].mean() > 0.9
     assert not clipped.impassable[inner].any()
     step = ground(rng)
-    step[step[:, 0] > 0.0, 2] += 0.30
+    step[step[:, 0] > 0.125, 2] += 0.30  # through the middle of a row of cells
     m = TraversabilityMap(P, (0.0, 0.0))
     m.update(step)
     xx, yy = m.cell_centres_xy_m()
