@@ -309,6 +309,7 @@ class ClosedLoop:
         self.stereo_valid_fraction: float | None = None  # of the latest processed frame
         self._previous: WorldState | None = None  # the last state the sensors saw
         self.legs = 0
+        self.arrive_m = self.cfg.goal_radius_m  # the leg in progress's arrival distance
         self.wall0 = wall0
         self.setup_s = time.perf_counter() - wall0
 
@@ -348,14 +349,16 @@ class ClosedLoop:
         timeout_s: float | None = None,
         progress: Callable[[float], None] | None = None,
         hook: CycleHook | None = None,
+        arrive_m: float | None = None,
     ) -> ClosedLoopResult:
         """One leg: drive from where the rover is to `goal_xy_m` until the estimated
-        pose is within the goal radius, the rover is stuck, `timeout_s` of mission time
-        has passed (default: `timeout_factor` x the straight-line time plus
-        `timeout_extra_s`), or `hook` (called at every navigation cycle, before it)
-        ends the leg. Every leg after the first builds a new course grid and D* from
-        the estimated pose. The result is the leg's (collisions count from the world's
-        start)."""
+        pose is within `arrive_m` of it (default: the goal radius; D* still plans to the
+        goal, and only the goal radius about it is free of walls), the rover is stuck,
+        `timeout_s` of mission time has passed (default: `timeout_factor` x the
+        straight-line time plus `timeout_extra_s`), or `hook` (called at every
+        navigation cycle, before it) ends the leg. Every leg after the first builds a
+        new course grid and D* from the estimated pose. The result is the leg's
+        (collisions count from the world's start)."""
         cfg, w = self.cfg, self.world
         tick_s = 1.0 / self.controller.rate_hz
         tick_ns = round(tick_s * 1e9)
@@ -363,6 +366,7 @@ class ClosedLoop:
         cycle_ns = round(1e9 / cfg.cycle_hz)
         s0 = w.state()
         t0 = s0.t_ns
+        self.arrive_m = cfg.goal_radius_m if arrive_m is None else arrive_m
         if self.legs == 0:  # the rocks once: converting ~30k rocks per tile load is slow
             self._write(
                 [
@@ -585,7 +589,7 @@ class ClosedLoop:
             return False
         x, y, yaw = float(T_map_base[0, 3]), float(T_map_base[1, 3]), yaw_of(T_map_base)
         log.pose_err_m.append(float(np.hypot(x - s.position_m[0], y - s.position_m[1])))
-        if math.hypot(self.goal_xy_m[0] - x, self.goal_xy_m[1] - y) <= self.cfg.goal_radius_m:
+        if math.hypot(self.goal_xy_m[0] - x, self.goal_xy_m[1] - y) <= self.arrive_m:
             self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
             return True
         self._submit_frame(T_map_base, self.joint)
@@ -700,7 +704,7 @@ class ClosedLoop:
         steps = np.hypot(*np.diff(path[:, :2], axis=0).T) if len(path) > 1 else np.zeros(0)
         final = float(np.hypot(*(np.asarray(self.goal_xy_m) - s.position_m[:2])))
         return ClosedLoopResult(
-            reached=reached and final <= self.cfg.goal_radius_m + 0.5,
+            reached=reached and final <= self.arrive_m + 0.5,
             final_distance_m=final,
             collisions=self.world.collision_count,
             bumper_stops=log.bumper_stops,

@@ -9,7 +9,8 @@ across legs. The robot's other processes are `sunsync.onboard`'s, wired as at
 kinematic fidelity: at every navigation cycle (1.5 Hz) the records since the last go
 through the pose tracker, the executive, the health monitor, sliding autonomy and the
 scripted operator. A leg ends when the estimated pose is within the executive's
-arrival distance of the node, when the executive moves on, when the rover passed
+arrival distance of the node (WAYPOINT_M of a node the plan drives straight through),
+when the executive moves on, when the rover passed
 the node within PASS_M and is leaving it (the next leg skips it), on a replan (late,
 or short of energy: the next leg follows the new plan), at a delay, or after
 HOLD_PHYSICS_S stopped by a fault or a mode. An early arrival waits until the plan
@@ -77,7 +78,7 @@ from sunsync.localization.fusion import FusedTrajectory
 from sunsync.localization.live_pose import yaw_of
 from sunsync.localization.metrics import ate_rmse_m
 from sunsync.mission_data import MissionData
-from sunsync.navigation.executive import Replanner
+from sunsync.navigation.executive import Replanner, Route
 from sunsync.navigation.operator import FieldOperator
 from sunsync.onboard import Onboard
 from sunsync.physics_status import status_records, whole_second_samples
@@ -102,6 +103,13 @@ MAX_LEG_TRIES = 3  # a node not reached after this many legs in a row is given u
 # would cost the schedule more than the few metres do; assumed)
 PASS_M = 6.0
 LEAVING_M = 1.0  # farther than the closest approach by this much: leaving
+# A route node the plan drives straight through (neither a goal nor a stop) is reached
+# within WAYPOINT_M: TEMPEST's nodes are the centres of 25 m DEM cells, so the plan does
+# not hold the rover to a node closer than about half a cell. Touching each one cost
+# the 24 h runs of session 9 the mission: devon-2001's node (-850, 375) lies beside a
+# patch steeper than 15 deg, and every leg to it ended stuck 6-7 m short, rocking
+# between a reverse and a forward arc (assumed: a third of a cell)
+WAYPOINT_M = 8.0
 LOOK_EVERY_S = 30.0  # a rover parked by a fault looks with its cameras this often
 # Freed C heap is handed back to the OS this often (mission time; see `heap_trimmer`)
 TRIM_EVERY_S = 60.0
@@ -215,6 +223,19 @@ def orientation_target(
     x = xy_m[0] + (math.sin(end) - math.sin(yaw_rad)) / k + ORIENT_M * math.cos(end)
     y = xy_m[1] + (math.cos(yaw_rad) - math.cos(end)) / k + ORIENT_M * math.sin(end)
     return x, y
+
+
+def leg_arrival_m(route: Route, node: int, target: tuple[float, float]) -> float | None:
+    """WAYPOINT_M when `target` is a route node after `node` that the plan drives
+    straight through; None (the closed loop's goal radius) for a goal, a stop or a
+    point off the route."""
+    ahead = np.flatnonzero(np.all(np.isclose(route.xy_m, target), axis=1))
+    ahead = ahead[ahead > node]
+    if ahead.size == 0:
+        return None
+    k = int(ahead[0])
+    through = route.leave_ns[k] == route.arrive_ns[k] and k not in route.goal_node
+    return WAYPOINT_M if through else None
 
 
 class PhysicsMission:
@@ -336,7 +357,7 @@ class PhysicsMission:
                 self._park(min(stretch_ns, until_ns), until_ns)
                 continue
             target = self._beyond_passed(target)
-            legs.append(self._leg(target))
+            legs.append(self._leg(target, leg_arrival_m(ex.route, ex.node, target)))
             key = (round(target[0], 1), round(target[1], 1))
             # a leg that could not drive at all counts as a try too (no endless loop)
             failed = legs[-1]["ended_by"] == "stuck" or self.loop.world.t_ns == t
@@ -350,15 +371,16 @@ class PhysicsMission:
         self._flush()
         return self._result(outcome, legs)
 
-    def _leg(self, target: tuple[float, float]) -> dict[str, Any]:
-        """Drive one leg with the closed loop; the robot's processes run at its cycles."""
+    def _leg(self, target: tuple[float, float], arrive_m: float | None = None) -> dict[str, Any]:
+        """Drive one leg with the closed loop (to within `arrive_m` of `target`; None:
+        its goal radius); the robot's processes run at its cycles."""
         self.bag.driving = True
         self.new_plan = False
         self.end_reason = None
         self.leg_targets.append((self.loop.world.t_ns, target))
         self.closest_m = math.inf
         wall0, t0 = time.perf_counter(), self.loop.world.t_ns
-        res = self.loop.drive_to(target, hook=self._hook)
+        res = self.loop.drive_to(target, hook=self._hook, arrive_m=arrive_m)
         if res.reached and self.end_reason is None:
             # the fused pose is within the arrival distance while the executive's
             # dGPS track is not yet: the node is done, the next leg goes beyond it
