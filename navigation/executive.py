@@ -4,7 +4,8 @@ energy margin against the plan, and, "if the time to reach the goal jeopardizes
 Sun-synchrony", asks the planner for a new plan from the current state (section 4:
 "run-time replanning with TEMPEST"): when late, short of energy, or so short that
 the deficit carried through the rest of the plan would take the battery below the
-reserve. An unreachable goal becomes a fault.
+plan's floor (the reserve plus the margin it was planned with). An unreachable goal
+becomes a fault.
 
 Progress is the rover's projection onto the plan's route, which only moves forward.
 At a point of the route the plan's *latest* time there is the deadline: the slack is
@@ -70,12 +71,15 @@ class ExecutiveConfig:
     moved_m: float = 0.5
     held_after_s: float = 60.0
     # also replan when the energy deficit now, carried through the rest of the plan,
-    # would take the battery this far below the reserve at the plan's lowest point
-    # ahead (assumed: battery_margin_wh's 25 Wh, the slack a replan keeps anyway; at 0
-    # devon-2001's kinematic run replanned for a 1.3 Wh deficit). TEMPEST plans down to
-    # the reserve, so the fixed deficit above was only reached with the battery already
-    # on it, where no replan is tried (the 24 h physics run of session 6: late into
-    # terrain shadow from 05:30, the battery went from 175 Wh to empty with no replan)
+    # would take the battery this far below the plan's floor (the reserve plus the plan's
+    # margin) at its lowest point ahead (assumed: battery_margin_wh's 25 Wh, the slack a
+    # replan keeps anyway; at 0 devon-2001's kinematic run replanned for a 1.3 Wh
+    # deficit). TEMPEST plans down to its floor, so the fixed deficit above was only
+    # reached with the battery already on it, where no replan is tried (the 24 h physics
+    # run of session 6: late into terrain shadow from 05:30, the battery went from 175 Wh
+    # to empty with no replan). Counted from the bare reserve, a 50 Wh planning margin
+    # put the trigger at a 75 Wh deficit: the 24 h physics run of session 10 went 41-63 Wh
+    # short from 6.5 to 8.2 h and 11 Wh under the reserve with no replan
     reserve_guard_wh: float = 25.0
     # that trigger may replan this soon after a replan that succeeded: a new plan already
     # that far short lost 50 Wh (the guard and battery_margin_wh) against its own
@@ -225,9 +229,7 @@ class MissionExecutive:
         if self._moved_xy is None or math.dist(self._moved_xy, position_xy_m) > cfg.moved_m:
             self._moved_xy, self._moved_ns = position_xy_m, t_ns
         held = driving_planned and (t_ns - self._moved_ns) / NS_PER_S > cfg.held_after_s
-        short = (
-            self._lowest_ahead_wh(t_ns) + margin_wh < self.plan.reserve_wh - cfg.reserve_guard_wh
-        )
+        short = self._lowest_ahead_wh(t_ns) + margin_wh < self.plan.floor_wh - cfg.reserve_guard_wh
         late = slack_s < -cfg.lateness_s or margin_wh < -cfg.energy_deficit_wh or short
         late = late or self._unreachable  # keep trying
         held = held and not self._unreachable  # stopped by its own fault, not held

@@ -27,6 +27,8 @@ class Plan:
     action: NDArray[np.str_] | None = None
     # per sample: least battery with which the rest of the plan stays feasible (TEMPEST)
     required_wh: FloatArray | None = None
+    # the battery the plan keeps above reserve_wh (TEMPEST's reserve_margin_wh): its floor
+    margin_wh: float = 0.0
 
     @property
     def actions(self) -> NDArray[np.str_]:
@@ -45,6 +47,11 @@ class Plan:
     @property
     def distance_m(self) -> float:
         return float(np.sum(np.hypot(*np.diff(self.xy_m, axis=0).T)))
+
+    @property
+    def floor_wh(self) -> float:
+        """The least battery the plan was planned to keep: the reserve plus its margin."""
+        return self.reserve_wh + self.margin_wh
 
     @property
     def meets_reserve(self) -> bool:

@@ -814,6 +814,7 @@ def _extract(
         reserve_wh=battery.reserve_wh,
         action=np.array([*(ACTION_NAMES[min(int(c), kern.DRIVE0)] for c in cat["code"]), "charge"]),
         required_wh=required,
+        margin_wh=cfg.reserve_margin_wh,
     )
     return TempestResult(
         plan=plan,

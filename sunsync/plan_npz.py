@@ -28,6 +28,7 @@ def write_plan_npz(plan: Plan, scenario_name: str, path: Path) -> None:
         "scenario": np.array(scenario_name),
         "planner": np.array(plan.planner),
         "reserve_wh": np.array(plan.reserve_wh),
+        "margin_wh": np.array(plan.margin_wh),
         "goal_sample": np.asarray(plan.goal_sample, dtype=np.int64),
         **{k: np.asarray(getattr(plan, k)) for k in ARRAYS},
     }
@@ -83,4 +84,6 @@ def read_plan_npz(path: Path, scenario_name: str) -> Plan:
         reserve_wh=float(fields["reserve_wh"]),
         action=fields.get("action"),
         required_wh=fields["required_wh"].astype(np.float64) if "required_wh" in fields else None,
+        # plan files from before session 11 carry no margin: their floor is the reserve
+        margin_wh=float(fields["margin_wh"]) if "margin_wh" in fields else 0.0,
     )

@@ -29,6 +29,7 @@ def _plan() -> Plan:
         70.0,
         np.array(["drive", "drive", "charge", "wait", "drive", "drive", "wait"]),
         rng.uniform(70, 350, n),
+        50.0,
     )
 
 
@@ -43,6 +44,7 @@ def test_a_saved_plan_reads_back_exactly(tmp_path: Path) -> None:
     assert np.array_equal(got.actions, plan.actions)
     assert got.required_wh is not None and plan.required_wh is not None
     assert np.array_equal(got.required_wh, plan.required_wh)
+    assert got.floor_wh == 120.0  # the 70 Wh reserve and the plan's 50 Wh margin
 
 
 def test_a_plan_for_another_scenario_names_the_field(tmp_path: Path) -> None:

@@ -116,6 +116,26 @@ def test_replans_before_the_deficit_would_breach_the_reserve_ahead() -> None:
     assert upd.new_plan is not None and len(calls) == 1
 
 
+def test_the_guard_counts_from_the_plans_floor_not_the_bare_reserve() -> None:
+    """A plan with a 50 Wh margin dips to 160 Wh (floor 150 Wh, reserve 100): 40 Wh short
+    it would reach the dip at 120 Wh, 30 Wh under its floor and past the 25 Wh guard,
+    though still 20 Wh above the reserve. 20 Wh short (140 Wh at the dip) it would not."""
+    calls = []
+
+    def replanner(xy, t_ns, wh, goal):  # type: ignore[no-untyped-def]
+        calls.append(wh)
+        return _plan(t_ns)
+
+    dip = _dip()
+    energy = np.array([300.0, 160.0, 310.0, 330.0, 320.0])
+    ex = MissionExecutive(Plan(**{**dip.__dict__, "energy_wh": energy, "margin_wh": 50.0}),
+                          replanner)  # fmt: skip
+    # on the line at 100 s the plan holds 265 Wh
+    assert ex.update(100 * NS, (25.0, 0.0), 245.0, True).new_plan is None  # 20 Wh short
+    assert ex.update(101 * NS, (25.25, 0.0), 224.6, True).new_plan is not None  # 40 short
+    assert len(calls) == 1
+
+
 def test_a_new_plan_already_short_is_replanned_after_minutes_not_half_an_hour() -> None:
     """A replan whose plan is 40 Wh short again (the guard's trigger) is replanned once
     short_replan_interval_s (300 s) has passed, not min_replan_interval_s (1800 s)."""
