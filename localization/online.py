@@ -3,8 +3,8 @@
 `update()` answers with the latest keyframe's pose and marginal covariance.
 
 Keyframes follow batch's rule (`keyframes.keyframes_after`) on the candidate
-stream. A candidate is only decided once records `gnss_association_s` newer have
-arrived, so that a fix stamped just after it can still anchor it, as in batch.
+stream. A candidate is only decided once records more than `gnss_association_s` newer
+have arrived, so that a fix stamped just after it can still anchor it, as in batch.
 Records must arrive in time order per stream; only the records since the last
 keyframe are kept.
 
@@ -95,6 +95,7 @@ class OnlineFuser:
         self.gnss_rejected = 0
         self._latest: OnlineEstimate | None = None
         self._fix_ns: int | None = None  # the last keyframe with an accepted fix
+        self._anchored_ns = -(2**62)  # the last keyframe with a fix near it (keyframes.py)
         self._gnss_enu = np.zeros((0, 3))  # ENU of the buffered fixes converted so far
         self._frame: EnuFrame | None = None
 
@@ -119,30 +120,40 @@ class OnlineFuser:
             return self.latest()
         streams = self._streams()
         t, speed, _ = candidates(streams)
-        settled = t[t <= self.latest_ns - int(self.cfg.gnss_association_s * 1e9)]
+        # strictly: a fix stamped exactly gnss_association_s after a candidate may still
+        # be on its way while records of the newest stamp arrive one by one
+        settled = t[t < self.latest_ns - int(self.cfg.gnss_association_s * 1e9)]
         if len(settled) == 0:
             return self.latest()
+        tol_ns = int(self.cfg.gnss_association_s * 1e9)
+
+        def anchored_at(stamps: NDArray[np.int64]) -> NDArray[np.bool_]:
+            if not len(streams.gnss.t_ns):
+                return np.ones(len(stamps), dtype=np.bool_)
+            return nearest_within(streams.gnss.t_ns, stamps, tol_ns) >= 0
+
         if not self.key_t_ns:
             f = KeyframeGraph(streams, self.cfg, settled[:1], 0).first()
             self._commit(f.graph, f.values, int(settled[0]))
+            if anchored_at(settled[:1])[0]:
+                self._anchored_ns = int(settled[0])
         last = self.key_t_ns[-1]
         after = settled > last
         cand, cand_speed = settled[after], speed[: len(settled)][after]
-        anchored = (
-            nearest_within(streams.gnss.t_ns, cand, int(self.cfg.gnss_association_s * 1e9)) >= 0
-            if len(streams.gnss.t_ns)
-            else np.ones(len(cand), dtype=np.bool_)
-        )
+        anchored = anchored_at(cand)
         chosen = keyframes_after(
             np.ascontiguousarray(cand),
             np.ascontiguousarray(cand_speed),
             anchored,
             last,
+            self._anchored_ns,
             self.cfg.moving_speed_mps,
             int(1e9 / self.cfg.keyframe_rate_hz),
             int(self.cfg.heartbeat_s * 1e9),
         )
         if len(chosen):
+            if np.any(anchored[chosen]):
+                self._anchored_ns = int(cand[chosen][anchored[chosen]][-1])
             run = np.concatenate([[last], cand[chosen]]).astype(np.int64)
             builder = KeyframeGraph(streams, self.cfg, run, len(self.key_t_ns) - 1)
             reset_ns = round(self.cfg.gnss_gate_reset_s * 1e9)
@@ -157,11 +168,14 @@ class OnlineFuser:
         return self.latest()
 
     def _maybe_due(self) -> bool:
-        """Whether a keyframe could be decided now: the newest settled stamp is at least
-        the shorter period after the last keyframe (cheap; saves rebuilding arrays)."""
+        """Whether a keyframe could be decided now: the newest settled stamp is after the
+        last keyframe and at least the shorter period after the last anchored one, which
+        is no later than the last keyframe (keyframes.py; cheap: saves rebuilding arrays)."""
         period = min(1e9 / self.cfg.keyframe_rate_hz, self.cfg.heartbeat_s * 1e9)
-        settled = self.latest_ns - int(self.cfg.gnss_association_s * 1e9)
-        return settled - self.key_t_ns[-1] >= int(period - period / 100)
+        settled = self.latest_ns - int(self.cfg.gnss_association_s * 1e9) - 1
+        return settled > self.key_t_ns[-1] and settled - self._anchored_ns >= int(
+            period - period / 100
+        )
 
     def _commit(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, t_ns: int) -> None:
         """iSAM2 update; only the latest keyframe's variables are read back (the next

@@ -40,6 +40,7 @@ from sunsync.datasets.records import (
 )
 from sunsync.datasets.rover import RoverGeometry, body_twist, robot_curvature_1pm
 from sunsync.datasets.scenarios import Scenario, load_terrain
+from sunsync.localization.wheel_odometry import twist_covariances
 from sunsync.navigation.control import SteeringCommand, SteeringController
 from sunsync.sim.hyperion import LASER_MOUNT_M
 from sunsync.sim.physics_sensors import (
@@ -106,7 +107,8 @@ class DriveTrace:
 
 class WheelOdometry:
     """On-board dead reckoning in `odom` from `/joint_states` (encoder angles and the
-    axle encoder) through `datasets.rover.body_twist`, midpoint heading."""
+    axle encoder) through `datasets.rover.body_twist`, midpoint heading; its twist
+    covariance is `localization.wheel_odometry`'s slip model."""
 
     def __init__(self, geometry: RoverGeometry) -> None:
         self.geometry = geometry
@@ -136,7 +138,7 @@ class WheelOdometry:
             (vx, vy, 0.0),
             (0.0, 0.0, wz),
             ZERO36,
-            ZERO36,
+            tuple(float(v) for v in twist_covariances(vx, self.geometry)[0].ravel()),
         )
 
 
