@@ -174,7 +174,10 @@ def run_mission(
     onboard = Onboard(scenario, plan, replanner, ctx.frame, timeline, operator_channel)
     streams = _FusionStreams()
     expected_s = (plan.end_ns - plan.start_ns) / 1e9
-    with _records_gc(), BagWriter(bag_path, Storage.MCAP, PROFILES[profile]) as bag:
+    with (
+        _records_gc(),
+        BagWriter(bag_path, Storage.MCAP, PROFILES[profile], background=True) as bag,
+    ):
         bag.write("/plan", plan.path_record())
         bag.write("/plan/waypoints", plan.waypoints_record())
         bag.write("/autonomy/mode", onboard.autonomy.changes[0].record())

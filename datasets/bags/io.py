@@ -17,6 +17,7 @@ sunsync installed.
 from __future__ import annotations
 
 import enum
+import multiprocessing
 import os
 import shutil
 import uuid
@@ -75,6 +76,10 @@ _PLUGIN: Final = {
 }
 
 
+#: Messages sent to the background writer at a time: a few hundred kB of CDR.
+_BATCH: Final = 4096
+
+
 class BagWriter:
     """Writes contract records to a new ROS 2 bag folder at `path`, zstd-compressed.
 
@@ -85,6 +90,12 @@ class BagWriter:
     `path` when the writer closes, so `path` never holds a half-written bag. On
     an exception inside the `with` block the bag is still finished and renamed
     (nothing written is lost) and the exception propagates.
+
+    With `background`, the records are still checked and packed to CDR here, and a
+    spawned process runs rosbags' writer (MCAP records, chunk indexes, zstd), which
+    took about half of a kinematic mission's bag time (1.1 million messages for
+    devon-2001), on the other core. The file is byte for byte the one written in
+    process. A process that may not have children (a dask worker's) writes in process.
     """
 
     def __init__(
@@ -92,6 +103,7 @@ class BagWriter:
         path: str | os.PathLike[str],
         storage: Storage = Storage.MCAP,
         profile: RecordingProfile = PROFILES["mission"],
+        background: bool = False,
     ) -> None:
         self.path = Path(path)
         if self.path.exists() or self.path.is_symlink():
@@ -107,9 +119,10 @@ class BagWriter:
         self._typestore = make_typestore()
         self._cdr = CdrEncoder()
         self._tmpdir = self.path.parent / f".{self.path.name}.writing-{uuid.uuid4().hex[:12]}"
-        self._writer: Writer | None = None
+        self._writer: Writer | _BackgroundWriter | None = None
         self._connections: dict[str, Connection] = {}
         self._closed = False
+        self._background = background and not multiprocessing.current_process().daemon
 
     @property
     def temporary_path(self) -> Path:
@@ -121,20 +134,17 @@ class BagWriter:
         if self._writer is not None or self._closed:
             msg = f"bag writer for {self.path} was already opened"
             raise BagFormatError(msg)
-        plugin, compression = _PLUGIN[self.storage]
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._tmpdir.mkdir()
-            writer = Writer(
-                self.temporary_path, version=Writer.VERSION_LATEST, storage_plugin=plugin
-            )
-            writer.set_compression(compression, CompressionFormat.ZSTD)
-            writer.open()
+            if self._background:
+                self._writer = _BackgroundWriter(self.temporary_path, self.storage)
+            else:
+                self._writer = _open_rosbags_writer(self.temporary_path, self.storage)
         except Exception as exc:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
             msg = f"cannot create bag {self.path}: {exc}; check the folder is writable"
             raise BagFormatError(msg) from exc
-        self._writer = writer
 
     def write(self, topic: str, record: object, *, t_ns: int | None = None) -> bool:
         """Write `record` on contract `topic`; False when the profile dropped it.
@@ -162,7 +172,10 @@ class BagWriter:
         if not self._decimator.keep(topic, stamp, driving=self.driving):
             return False
         data = self._serialize(topic, spec.ros_type, record)
-        self._writer.write(self._connection(topic, spec.ros_type), stamp, data)
+        if isinstance(self._writer, _BackgroundWriter):
+            self._writer.write(topic, spec.ros_type, stamp, bytes(data))
+        else:
+            self._writer.write(self._connection(topic, spec.ros_type), stamp, data)
         return True
 
     def _serialize(self, topic: str, ros_type: str, record: object) -> bytes | memoryview:
@@ -189,11 +202,8 @@ class BagWriter:
     def _connection(self, topic: str, ros_type: str) -> Connection:
         conn = self._connections.get(topic)
         if conn is None:
-            assert self._writer is not None
-            qos = [_LATCHED_QOS] if topic in _LATCHED_TOPICS else []
-            conn = self._writer.add_connection(
-                topic, ros_type, typestore=self._typestore, offered_qos_profiles=qos
-            )
+            assert isinstance(self._writer, Writer)
+            conn = _add_connection(self._writer, topic, ros_type, self._typestore)
             self._connections[topic] = conn
         return conn
 
@@ -206,8 +216,9 @@ class BagWriter:
         try:
             writer.close()
         except Exception as exc:
-            with suppress(Exception):
-                writer.abort()
+            if isinstance(writer, Writer):
+                with suppress(Exception):
+                    writer.abort()
             msg = (
                 f"could not finish bag {self.path}: {exc}; what was written is in "
                 f"{self.temporary_path}"
@@ -248,6 +259,91 @@ class BagWriter:
                 # Keep the original exception; say where the data went.
                 exc.add_note(str(close_exc))
         return False
+
+
+def _open_rosbags_writer(path: Path, storage: Storage) -> Writer:
+    plugin, compression = _PLUGIN[storage]
+    writer = Writer(path, version=Writer.VERSION_LATEST, storage_plugin=plugin)
+    writer.set_compression(compression, CompressionFormat.ZSTD)
+    writer.open()
+    return writer
+
+
+def _add_connection(writer: Writer, topic: str, ros_type: str, typestore: Any) -> Connection:
+    qos = [_LATCHED_QOS] if topic in _LATCHED_TOPICS else []
+    return writer.add_connection(topic, ros_type, typestore=typestore, offered_qos_profiles=qos)
+
+
+class _BackgroundWriter:
+    """rosbags' writer in a spawned process, fed batches of (topic, type, stamp, CDR)."""
+
+    def __init__(self, path: Path, storage: Storage) -> None:
+        self.path = path
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(
+            target=_write_in_background, args=(child, str(path), storage.value), daemon=True
+        )
+        self._process.start()
+        child.close()
+        self._batch: list[tuple[str, str, int, bytes]] = []
+
+    def write(self, topic: str, ros_type: str, stamp: int, data: bytes) -> None:
+        self._batch.append((topic, ros_type, stamp, data))
+        if len(self._batch) >= _BATCH:
+            self._send(self._batch)
+            self._batch = []
+
+    def _send(self, batch: list[tuple[str, str, int, bytes]] | None) -> None:
+        try:
+            self._conn.send(batch)
+        except OSError:  # the writer process is gone: close() says why
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Flush, finish the bag and stop the process; raise with its error if it failed."""
+        if self._process.is_alive():
+            with suppress(OSError):
+                if self._batch:
+                    self._conn.send(self._batch)
+                self._conn.send(None)
+        self._batch = []
+        status, detail = "error", f"the writer process exited with {self._process.exitcode}"
+        with suppress(EOFError, OSError):
+            status, detail = self._conn.recv()
+        self._process.join()
+        self._conn.close()
+        if status != "ok":
+            msg = (
+                f"the writer process of bag {self.path} failed ({detail}); what it wrote "
+                "is there. Write the bag again (BagWriter without background writes in process)"
+            )
+            raise BagFormatError(msg)
+
+
+def _write_in_background(conn: Any, path: str, storage: str) -> None:
+    """The writer process: open the bag, write every batch received until None, close,
+    and answer ("ok", "") or ("error", what went wrong)."""
+    writer = None
+    try:
+        writer = _open_rosbags_writer(Path(path), Storage(storage))
+        typestore = make_typestore()
+        connections: dict[str, Connection] = {}
+        while (batch := conn.recv()) is not None:
+            for topic, ros_type, stamp, data in batch:
+                c = connections.get(topic)
+                if c is None:
+                    c = connections[topic] = _add_connection(writer, topic, ros_type, typestore)
+                writer.write(c, stamp, data)
+        writer.close()
+    except Exception as exc:  # reported to the recorder, which raises it
+        if writer is not None:
+            with suppress(Exception):
+                writer.close()
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    else:
+        conn.send(("ok", ""))
 
 
 def bag_paths(path: str | os.PathLike[str]) -> list[Path]:
