@@ -25,6 +25,9 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+#: `last_anchored_ns` before any anchored keyframe: every period has passed since.
+NO_ANCHOR_NS = -(2**62)
+
 
 @njit(cache=True)
 def keyframes_after(
@@ -79,7 +82,7 @@ def select_keyframes_all(
         np.ascontiguousarray(speed_mps[1:], dtype=np.float64),
         np.ascontiguousarray(anchored[1:], dtype=np.bool_),
         int(t_ns[0]),
-        int(t_ns[0]) if anchored[0] else int(t_ns[0]) - parked_period_ns,
+        int(t_ns[0]) if anchored[0] else NO_ANCHOR_NS,
         moving_mps,
         moving_period_ns,
         parked_period_ns,

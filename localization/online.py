@@ -28,7 +28,7 @@ from sunsync.datasets.records import GnssFix, GnssHeading, ImuSample, Odometry, 
 from sunsync.localization.batch import candidates, extract
 from sunsync.localization.fusion import FusedTrajectory, FusionConfig
 from sunsync.localization.graph import B, KeyframeGraph, V, X, pose_covariance_world, quat_wxyz
-from sunsync.localization.keyframes import keyframes_after
+from sunsync.localization.keyframes import NO_ANCHOR_NS, keyframes_after
 from sunsync.localization.sensor_set import Extrinsic, SensorSet
 from sunsync.localization.streams import (
     GnssArrays,
@@ -95,7 +95,7 @@ class OnlineFuser:
         self.gnss_rejected = 0
         self._latest: OnlineEstimate | None = None
         self._fix_ns: int | None = None  # the last keyframe with an accepted fix
-        self._anchored_ns = -(2**62)  # the last keyframe with a fix near it (keyframes.py)
+        self._anchored_ns = NO_ANCHOR_NS  # the last keyframe with a fix near it
         self._gnss_enu = np.zeros((0, 3))  # ENU of the buffered fixes converted so far
         self._frame: EnuFrame | None = None
 
@@ -120,12 +120,12 @@ class OnlineFuser:
             return self.latest()
         streams = self._streams()
         t, speed, _ = candidates(streams)
+        tol_ns = int(self.cfg.gnss_association_s * 1e9)
         # strictly: a fix stamped exactly gnss_association_s after a candidate may still
         # be on its way while records of the newest stamp arrive one by one
-        settled = t[t < self.latest_ns - int(self.cfg.gnss_association_s * 1e9)]
+        settled = t[t < self.latest_ns - tol_ns]
         if len(settled) == 0:
             return self.latest()
-        tol_ns = int(self.cfg.gnss_association_s * 1e9)
 
         def anchored_at(stamps: NDArray[np.int64]) -> NDArray[np.bool_]:
             if not len(streams.gnss.t_ns):
