@@ -42,6 +42,13 @@ TRUTH_EVERY_STEPS = 1  # true state for the sensors at 50 Hz (the IMU's rate)
 ROCK_COLLISION_HEIGHT_M = 0.20  # a wheel touching a taller rock is a collision (issue 4)
 LIMIT_SWITCH_MARGIN_RAD = np.radians(0.5)  # the switch trips within 0.5 deg of the stop
 BODY_NAMES = ("base_link", "steering_yoke", "front_axle")
+# The laser's rays are cast in stages, each ray on only while it has not hit: Bullet's
+# heightfield ray test costs in proportion to the ray's length, and most rays meet the
+# ground within 12 m. A 181-ray scan to 30 m: 4.4 ms in one stage, 2.1 ms in these
+# (session 12, /tmp script). A ray that grazes the ground can come out hit in one and
+# missed in the other, as it does between neighbouring rays: its hit is within floating
+# point of a tangent.
+LASER_STAGES_M = (6.0, 12.0)
 
 
 @dataclass(frozen=True)
@@ -255,19 +262,22 @@ class PhysicsWorld:
 
         p = self.laser
         angles, origin, dirs = self.laser_rays()
-        start = origin + p.range_min_m * dirs
-        end = origin + p.range_max_m * dirs
-        hits = pb.rayTestBatch(
-            start.tolist(),
-            end.tolist(),
-            collisionFilterMask=WORLD_COLLISION_GROUP,
-            physicsClientId=self.client,
-        )
-        frac = np.array([h[2] for h in hits])
-        hit = np.array([h[0] >= 0 for h in hits])
-        ranges = np.where(
-            hit, p.range_min_m + frac * (p.range_max_m - p.range_min_m), np.inf
-        ).astype(np.float32)
+        ranges = np.full(len(dirs), np.inf)
+        todo = np.arange(len(dirs))
+        near_m = p.range_min_m
+        for far_m in (*(r for r in LASER_STAGES_M if near_m < r < p.range_max_m), p.range_max_m):
+            hits = pb.rayTestBatch(
+                (origin + near_m * dirs[todo]).tolist(),
+                (origin + far_m * dirs[todo]).tolist(),
+                collisionFilterMask=WORLD_COLLISION_GROUP,
+                physicsClientId=self.client,
+            )
+            frac = np.array([h[2] for h in hits])
+            hit = np.array([h[0] >= 0 for h in hits], dtype=bool)
+            ranges[todo[hit]] = near_m + frac[hit] * (far_m - near_m)
+            todo, near_m = todo[~hit], far_m
+            if todo.size == 0:
+                break
         return LaserScan(
             t_ns=self.t_ns,
             frame_id=p.frame_id,
@@ -278,7 +288,7 @@ class PhysicsWorld:
             scan_time_s=1.0 / p.rate_hz,
             range_min_m=p.range_min_m,
             range_max_m=p.range_max_m,
-            ranges_m=ranges,
+            ranges_m=ranges.astype(np.float32),
             intensities=np.zeros(0, dtype=np.float32),
         )
 

@@ -47,7 +47,7 @@ def test_laser_matches_single_rays(world: PhysicsWorld) -> None:
     axle_pos, R = world.link_pose(world.rover.front_axle_link)
     origin = axle_pos + R @ np.asarray(LASER_MOUNT_M)
     R_laser = R @ Rotation.from_euler("y", p.pitch_down_rad).as_matrix()
-    for i in range(0, len(scan.ranges_m), 15):
+    for i in range(len(scan.ranges_m)):  # every ray: the scan casts them in stages
         a = scan.angle_min_rad + i * scan.angle_increment_rad
         d = R_laser @ np.array([np.cos(a), np.sin(a), 0.0])
         hit = pb.rayTest(
