@@ -35,6 +35,7 @@ half-width, close every arc.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import cv2
 import numpy as np
@@ -216,7 +217,9 @@ class CourseGrid:
         return LocalMap(cost, np.ones(self.shape), self.origin_xy_m, self.cell_m, self.c_min)
 
 
-def _disc_max(values: NDArray[np.generic], kernel: NDArray[np.uint8], border: int) -> NDArray:
+def _disc_max(
+    values: NDArray[np.uint8] | NDArray[np.float64], kernel: NDArray[np.uint8], border: int
+) -> NDArray[Any]:
     """The maximum over a symmetric footprint about each cell (scipy's `maximum_filter`
     with that footprint; OpenCV's dilation, ~10-30x faster on these grids and equal
     to it). `border`: BORDER_CONSTANT pads with 0, BORDER_REPLICATE with the edge."""

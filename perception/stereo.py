@@ -386,8 +386,23 @@ class StereoPipeline:
         lr, rr = self.rig.rectify(left, right)
         return self.matcher.compute(lr, rr, self.window_px)
 
-    def process(self, left: Image, right: Image, T_map_camera: FloatArray) -> StereoResult:
-        disp = self.disparity(grey(left, self.rig), grey(right, self.rig))
+    def process(
+        self,
+        left: Image,
+        right: Image,
+        T_map_camera: FloatArray,
+        disparity_px: np.ndarray | None = None,
+    ) -> StereoResult:
+        """The pair through the pipeline; `disparity_px`, when given, is its
+        `disparity` already computed (with these params, in another process)."""
+        if disparity_px is None:
+            disparity_px = self.disparity(grey(left, self.rig), grey(right, self.rig))
+        elif disparity_px.shape != (self.rig.height_px, self.rig.width_px):
+            raise PerceptionConfigError(
+                f"disparity of shape {disparity_px.shape} for a "
+                f"{self.rig.width_px}x{self.rig.height_px} rig; match the pair with this rig"
+            )
+        disp = disparity_px
         pts, _ = points_from_disparity(disp, self.rig, self.params.cloud.stride_px)
         cloud = voxel_cloud(to_map(pts, T_map_camera, self.rig), self.params.cloud.voxel_m)
         return StereoResult(disp, self.rig, cloud, float(np.isfinite(disp).mean()))

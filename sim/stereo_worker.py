@@ -29,6 +29,7 @@ import threading
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable
 from dataclasses import replace
 from multiprocessing.connection import Connection
 from typing import Any
@@ -53,10 +54,12 @@ def _serve(
     world_seed: int,
     size_px: tuple[int, int],
     seed: int,
+    after: Callable[[Records], Any] | None,
 ) -> None:
     """The worker: one reply per request, in order; None ends it. A frame request
-    (FRAME, t_ns, T_map_front_axle, sun, scene) gets (FRAME, records, render ms); an
-    occlusion request (OCCLUDED, origins, directions, scene) gets (OCCLUDED, hits).
+    (FRAME, t_ns, T_map_front_axle, sun, scene) gets (FRAME, records, render ms,
+    after(records) or None); an occlusion request (OCCLUDED, origins, directions,
+    scene) gets (OCCLUDED, hits).
     `scene`, when not None, replaces the scene first. An exception is sent back as its
     traceback (the parent raises it)."""
     try:
@@ -68,7 +71,8 @@ def _serve(
             tic = time.perf_counter()
             if kind == FRAME:
                 recs = pair.records(*args)
-                conn.send((FRAME, recs, (time.perf_counter() - tic) * 1e3))
+                ms = (time.perf_counter() - tic) * 1e3
+                conn.send((FRAME, recs, ms, None if after is None else after(recs)))
             else:
                 conn.send((OCCLUDED, pair.occluded(*args)))
     except EOFError:  # the parent went away
@@ -83,7 +87,12 @@ class StereoWorker:
     """`WorldStereo` in a worker process: `submit` a frame, `result` its records later
     (in submission order); `occluded` casts shadow rays against its scene at once.
     Start it early (it imports the renderer, ~1-2 s, while the caller builds its world)
-    and `attach` the world before the first frame."""
+    and `attach` the world before the first frame.
+
+    `after`, a picklable callable of a frame's records, runs in the worker on each
+    frame once rendered; `result_with` returns its value with the records. The caller
+    chooses it (the closed loop matches the pair there: `sunsync.stereo_match`), so the
+    simulator imports none of the robot's software."""
 
     def __init__(
         self,
@@ -92,12 +101,13 @@ class StereoWorker:
         world_seed: int,
         size_px: tuple[int, int],
         seed: int,
+        after: Callable[[Records], Any] | None = None,
     ) -> None:
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(
             target=_serve,
-            args=(child, dem, spec, int(world_seed), tuple(size_px), int(seed)),
+            args=(child, dem, spec, int(world_seed), tuple(size_px), int(seed), after),
             name="sunsync-stereo",
             daemon=True,
         )
@@ -181,13 +191,17 @@ class StereoWorker:
     def result(self) -> Records:
         """The records of the oldest request not yet returned (blocks until rendered);
         its render time is appended to `render_ms`."""
+        return self.result_with()[0]
+
+    def result_with(self) -> tuple[Records, Any]:
+        """`result`, with the value `after` gave for it in the worker (None without)."""
         if self._pending == 0:
             raise StereoWorkerError("StereoWorker.result with no frame submitted")
-        _, recs, ms = self._frames.popleft() if self._frames else self._reply()
+        _, recs, ms, extra = self._frames.popleft() if self._frames else self._reply()
         self._pending -= 1
         self.render_ms.append(float(ms))
         # rebuilt through their constructors: arrays read-only again, as records are
-        return [(topic, replace(rec)) for topic, rec in recs]
+        return [(topic, replace(rec)) for topic, rec in recs], extra
 
     def _died(self) -> StereoWorkerError:
         self._process.join(1.0)

@@ -63,10 +63,8 @@ from sunsync.datasets.bags import BagWriter
 from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import (
     BumperEvent,
-    CameraInfo,
     Clock,
     CmdArc,
-    Image,
     JointStates,
     Odometry,
 )
@@ -101,6 +99,7 @@ from sunsync.sim_drive import (
     state_records,
     static_transforms,
 )
+from sunsync.stereo_match import WorkerMatcher, stereo_pair
 
 FloatArray = NDArray[np.float64]
 Records = list[tuple[str, object]]
@@ -177,21 +176,6 @@ def half_width_m(scenario: Scenario) -> float:
     return 0.5 * (scenario.rover.geometry.track_width_m + TYRE_WIDTH_M)
 
 
-def stereo_pair(records: Records) -> tuple[Image, Image, CameraInfo, CameraInfo]:
-    """Left and right images and calibrations out of the renderer's contract records."""
-    by_topic = dict(records)
-    left, right = by_topic["/stereo/left/image_raw"], by_topic["/stereo/right/image_raw"]
-    li, ri = by_topic["/stereo/left/camera_info"], by_topic["/stereo/right/camera_info"]
-    if not (
-        isinstance(left, Image)
-        and isinstance(right, Image)
-        and isinstance(li, CameraInfo)
-        and isinstance(ri, CameraInfo)
-    ):
-        raise TypeError("the renderer's stereo records are not Image and CameraInfo records")
-    return left, right, li, ri
-
-
 def T_base_front_axle(half_separation_m: float, yaw_rad: float, roll_rad: float) -> FloatArray:
     """front_axle in base_link: the steering pivot ahead of base_link, yaw then roll."""
     T = np.eye(4)
@@ -260,7 +244,14 @@ class ClosedLoop:
         sensor_rng, self.axle_rng = rng.spawn(2)
         dem = load_terrain(scenario).dem
         # started first: the worker imports the renderer while the world is built
-        self.camera = StereoWorker(dem, self.cfg.tiles, seed, self.cfg.stereo_size_px, seed)
+        self.camera = StereoWorker(
+            dem,
+            self.cfg.tiles,
+            seed,
+            self.cfg.stereo_size_px,
+            seed,
+            WorkerMatcher(self.cfg.stereo),  # the pair is matched in the worker too
+        )
         self.world = PhysicsWorld(
             scenario,
             seed,
@@ -516,12 +507,12 @@ class ClosedLoop:
         """The oldest frame in flight (waited for) through stereo, with the camera pose
         estimated when it was taken: its records and its points in map."""
         tic = time.perf_counter()
-        records = self.camera.result()
+        records, disparity_px = self.camera.result_with()
         T_cam = self.frame_poses.popleft()
         left, right, left_info, right_info = stereo_pair(records)
         if self.pipeline is None:
             self.pipeline = StereoPipeline(stereo_rig(left_info, right_info), self.cfg.stereo)
-        res = self.pipeline.process(left, right, T_cam)
+        res = self.pipeline.process(left, right, T_cam, disparity_px)
         self.stereo_valid_fraction = res.valid_fraction
         self.log.stereo_ms.append((time.perf_counter() - tic) * 1e3)
         return records, res.points_map_m

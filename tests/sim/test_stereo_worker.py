@@ -9,12 +9,15 @@ import numpy as np
 from sunsync.datasets.bags import PROFILES, BagWriter, read_records
 from sunsync.datasets.records import Image
 from sunsync.datasets.scenarios import load_scenario
+from sunsync.perception.stereo import StereoPipeline, grey, stereo_rig
+from sunsync.perception.stereo_params import StereoParams
 from sunsync.sim.physics_world import PhysicsWorld
 from sunsync.sim.stereo_worker import StereoWorker
 from sunsync.sim.tiles import TileSpec
 from sunsync.sim.world_stereo import WorldStereo
 
 from sunsync.sim_drive import DriveLeg, DriveOptions, run_drive
+from sunsync.stereo_match import WorkerMatcher, stereo_pair
 
 SIZE_PX = (64, 48)  # small frames: the test is about identity, not image quality
 SUN_ENU = np.array([0.5, -0.5, 0.3]) / np.linalg.norm([0.5, -0.5, 0.3])
@@ -58,6 +61,29 @@ def test_worker_frames_equal_in_process_frames() -> None:
             assert a == b  # bit for bit
             if isinstance(b, Image):
                 assert not b.pixels.flags.writeable  # records stay read-only
+
+
+def test_the_pair_matched_in_the_worker_is_the_in_process_disparity() -> None:
+    """`after` runs in the worker on each frame: the closed loop's `WorkerMatcher`
+    gives the disparity the in-process pipeline computes from the same records."""
+    size_px = (160, 120)  # wide enough for the derived disparity search
+    world = PhysicsWorld(load_scenario("devon-2001"), 4)
+    try:
+        local = WorldStereo(world, size_px, 11)
+        params = StereoParams()
+        with StereoWorker(world.dem, TileSpec(), 4, size_px, 11, WorkerMatcher(params)) as w:
+            w.attach(world)
+            w.submit(world.t_ns, SUN_ENU)
+            records, disparity = w.result_with()
+        want_records = local.records(world.t_ns, SUN_ENU)
+    finally:
+        world.close()
+    assert records == want_records
+    left, right, li, ri = stereo_pair(records)
+    pipeline = StereoPipeline(stereo_rig(li, ri), params)
+    want = pipeline.disparity(grey(left, pipeline.rig), grey(right, pipeline.rig))
+    assert np.isfinite(want).mean() > 0.3  # the ground ahead is matched
+    assert np.array_equal(disparity, want, equal_nan=True)
 
 
 def _stereo_bag(path: Path) -> list:  # type: ignore[type-arg]
