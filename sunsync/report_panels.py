@@ -208,8 +208,11 @@ def heading_figure(data: MissionData) -> Figure:
     fig, ax = plt.subplots(figsize=(8, 3.8), dpi=100)
     pct = err.percent_per_bin()
     ax.bar(ANGLE_BINS_DEG[:-1], pct, width=10.0, align="edge", color="tab:blue")
-    ax.set_yscale("log")
-    ax.set_ylim(max(float(pct[pct > 0].min()) / 2, 1e-4) if np.any(pct > 0) else 1e-4, 150)
+    if np.any(pct > 0):
+        ax.set_yscale("log")
+        ax.set_ylim(max(float(pct[pct > 0].min()) / 2, 1e-4), 150)
+    else:  # no driving time: nothing to put on a log axis
+        ax.text(0.5, 0.5, "no driving time", ha="center", va="center", transform=ax.transAxes)
     ax.set_xlim(-180, 180)
     ax.set_xticks(np.arange(-180, 181, 30))
     ax.set_xlabel("heading error (deg; heading minus bearing to the current target)")
