@@ -6,13 +6,19 @@ physics world.
 Prints a table, or with --json one object:
 - `heading_error_deg_6_9`: mean |heading - bearing to goal| over driving time at 6.9 %
   (target < 5 deg);
+- `truth_heading_error_deg_6_9`: the same along each course's shortest way round its
+  boulders, known in full and pulled taut (`course_rocks.TruthWay`), weighted by the
+  ways' lengths: what the courses allow, against which the navigator's is read;
 - `success_6_9`, `success_20`: goals reached with zero collisions (target >= 0.95);
 - `success_30`: reported (the paper drove through 30 %);
 - `drive_realtime_factor`: median mission seconds per wall second of the loop;
 - `cycle_compute_ms`: median per-cycle compute, stereo excluded.
 
     PYTHONSAFEPATH=1 .venv/bin/python benchmarks/nav_courses.py [--seeds 20] [--length-m 100]
-        [--densities 0.069,0.2,0.3] [--workers 1] [--out DIR] [--json]
+        [--densities 0.069,0.2,0.3] [--workers 1] [--out DIR] [--truth-only] [--json]
+
+`--truth-only` draws the courses and reports their shortest ways without driving them
+(about a second a course).
 """
 
 from __future__ import annotations
@@ -25,9 +31,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from sunsync.datasets.scenarios import load_scenario
+
 from sunsync.cli import parse_stereo_size
 from sunsync.closed_loop import ClosedLoopConfig
-from sunsync.nav_course import CourseSpec, aggregate, run_course
+from sunsync.nav_course import CourseSpec, aggregate, make_course, run_course
 from sunsync.outputs import write_json_atomic
 
 KEYS = {0.069: "6_9", 0.2: "20", 0.3: "30"}
@@ -35,6 +43,20 @@ KEYS = {0.069: "6_9", 0.2: "20", 0.3: "30"}
 
 def _run(args: tuple[CourseSpec, int]) -> dict[str, Any]:
     return run_course(*args)
+
+
+def _truth(spec: CourseSpec, seeds: int, key: str) -> dict[str, Any]:
+    """The courses' shortest ways: heading error (weighted by length) and lengths."""
+    scenario = load_scenario(spec.scenario)
+    courses = [make_course(scenario, spec, s) for s in range(seeds)]
+    way = [c.truth_path_m for c in courses]
+    heading = [c.truth_heading_error_deg for c in courses]
+    return {
+        f"truth_heading_error_deg_{key}": sum(h * w for h, w in zip(heading, way, strict=True))
+        / sum(way),
+        f"truth_heading_error_deg_max_{key}": max(heading),
+        f"truth_path_m_median_{key}": statistics.median(way),
+    }
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -45,6 +67,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None, help="write each density's summary.json")
     ap.add_argument("--stereo-px", default="640x480", help="stereo resolution WxH")
+    ap.add_argument("--truth-only", action="store_true", help="the courses' shortest ways only")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     config = ClosedLoopConfig(stereo_size_px=parse_stereo_size(a.stereo_px))
@@ -54,6 +77,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     compute: list[float] = []
     for d in densities:
         spec = CourseSpec(d, a.length_m, config=config)
+        key = KEYS.get(round(d, 3), f"{d:g}".replace(".", "_"))
+        if a.truth_only:
+            result.update(_truth(spec, a.seeds, key))
+            continue
         jobs = [(spec, s) for s in range(a.seeds)]
         if a.workers > 1:
             with ProcessPoolExecutor(a.workers) as pool:
@@ -63,11 +90,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         agg = aggregate(spec, rows)
         if a.out is not None:
             write_json_atomic(a.out / f"density_{d:g}" / "summary.json", agg)
-        key = KEYS.get(round(d, 3), f"{d:g}".replace(".", "_"))
         result[f"success_{key}"] = agg["success_rate"]
         result[f"reached_{key}"] = agg["reached_rate"]
         result[f"collisions_{key}"] = agg["collisions"]
         result[f"heading_error_deg_{key}"] = agg["heading_error_deg"]
+        result[f"truth_heading_error_deg_{key}"] = agg["truth_heading_error_deg"]
         result[f"covered_fraction_{key}"] = agg["covered_fraction_mean"]
         result[f"errors_{key}"] = agg["errors"]
         rtf += [r["realtime_factor"] for r in rows if "error" not in r]

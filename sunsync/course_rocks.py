@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -167,7 +168,40 @@ def covered_raster(
     return covered
 
 
-def truth_path_m(
+@dataclass(frozen=True, eq=False)
+class TruthWay:
+    """The shortest way from start to goal round a course's rocks, known in full and
+    grown by the rover's half-width and clearance (turning radius ignored)."""
+
+    length_m: float  # the 8-connected least-cost path's length
+    taut_xy_m: FloatArray  # (K, 2): that path pulled taut, from start to goal
+
+    def heading_error_deg(
+        self, goal_xy_m: tuple[float, float], stop_radius_m: float, step_m: float = 0.05
+    ) -> float:
+        """Mean |heading - bearing to the goal| along the taut way (every `step_m`, so
+        weighted by length: a rover's time at constant speed), until within
+        `stop_radius_m` of the goal (where a navigated rover stops). The reference
+        against which a navigator's heading error on the course is read (section 3.4,
+        Fig. 25): not a bound, since a way that points at the goal longer and turns
+        harder later could score lower, but what even a rover that knew every boulder
+        shows by taking the shortest way round them."""
+        a, b = self.taut_xy_m[:-1], self.taut_xy_m[1:]
+        seg = b - a
+        lengths = np.hypot(seg[:, 0], seg[:, 1])
+        n = np.maximum(np.ceil(lengths / step_m).astype(np.int64), 1)
+        k = np.repeat(np.arange(len(seg)), n)
+        frac = (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n) + 0.5) / n[k]
+        p = a[k] + frac[:, None] * seg[k]
+        to_goal = np.asarray(goal_xy_m) - p
+        keep = np.hypot(to_goal[:, 0], to_goal[:, 1]) > stop_radius_m
+        heading = np.arctan2(seg[k, 1], seg[k, 0])
+        bearing = np.arctan2(to_goal[:, 1], to_goal[:, 0])
+        err = np.abs(np.angle(np.exp(1j * (heading - bearing))))
+        return float(np.degrees(err[keep].mean())) if np.any(keep) else 0.0
+
+
+def truth_way(
     rocks: Rocks,
     start_xy_m: tuple[float, float],
     goal_xy_m: tuple[float, float],
@@ -175,11 +209,13 @@ def truth_path_m(
     size_m: tuple[float, float],
     grow_m: float,
     cell_m: float = 0.2,
-) -> float | None:
+) -> TruthWay | None:
     """The shortest 8-connected path from start to goal around the rocks grown by
     `grow_m` (the rover's half-width and clearance), knowing them all: whether the
-    course can be driven at all by a rover of that width (turning radius ignored), and
-    how long the way is; None when the rocks close it."""
+    course can be driven at all by a rover of that width, how long the way is, and the
+    way pulled taut (each vertex joined to the farthest later one in line of sight on
+    the raster, so that it is not held to the grid's eight directions); None when the
+    rocks close it."""
     blocked = covered_raster(rocks, origin_xy_m, size_m, cell_m, grow_m)
     cost = np.where(blocked, np.inf, 1.0)
 
@@ -188,9 +224,70 @@ def truth_path_m(
         r = math.floor((xy[1] - origin_xy_m[1]) / cell_m)
         return min(max(r, 0), cost.shape[0] - 1), min(max(c, 0), cost.shape[1] - 1)
 
-    start = cell(start_xy_m)
-    dist = dijkstra_to_goal(cost, cell(goal_xy_m), cell_m, stop_at=start)[start]
-    return float(dist) if math.isfinite(dist) else None
+    start, goal = cell(start_xy_m), cell(goal_xy_m)
+    dist = dijkstra_to_goal(cost, goal, cell_m, stop_at=start)
+    if not math.isfinite(dist[start]):
+        return None
+    cells = _descend(dist, cost, start, goal, cell_m)
+    centres = np.asarray(origin_xy_m) + (cells[:, ::-1] + 0.5) * cell_m
+    path = np.vstack([start_xy_m, centres[1:-1], goal_xy_m])
+    return TruthWay(float(dist[start]), _taut(path, blocked, origin_xy_m, cell_m))
+
+
+def _descend(
+    dist: FloatArray,
+    cost: FloatArray,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    cell_m: float,
+) -> NDArray[np.int64]:
+    """The cells (row, col) of a least-cost path from start down Dijkstra's field to
+    the goal, moving as the search may (no corner cutting past an impassable cell)."""
+    rows, cols = dist.shape
+    path = [start]
+    r, c = start
+    while (r, c) != goal:
+        best, step = math.inf, (r, c)
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                if (dr, dc) == (0, 0) or not (0 <= rr < rows and 0 <= cc < cols):
+                    continue
+                if dr and dc and (math.isinf(cost[rr, c]) or math.isinf(cost[r, cc])):
+                    continue
+                d = dist[rr, cc] + cell_m * math.hypot(dr, dc)
+                if d < best:
+                    best, step = d, (rr, cc)
+        r, c = step
+        path.append(step)
+    return np.array(path, dtype=np.int64)
+
+
+def _taut(
+    path_xy_m: FloatArray,
+    blocked: NDArray[np.bool_],
+    origin_xy_m: tuple[float, float],
+    cell_m: float,
+) -> FloatArray:
+    """The path's vertices joined each to the farthest later vertex it sees (a segment
+    whose points every quarter cell fall on no blocked cell)."""
+    rows, cols = blocked.shape
+
+    def clear(a: FloatArray, b: FloatArray) -> bool:
+        n = max(math.ceil(float(np.hypot(*(b - a))) / (0.25 * cell_m)), 1)
+        p = a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
+        c = np.clip(np.floor((p[:, 0] - origin_xy_m[0]) / cell_m).astype(np.int64), 0, cols - 1)
+        r = np.clip(np.floor((p[:, 1] - origin_xy_m[1]) / cell_m).astype(np.int64), 0, rows - 1)
+        return not bool(blocked[r, c].any())
+
+    out, i = [path_xy_m[0]], 0
+    while i < len(path_xy_m) - 1:
+        j = i + 1
+        while j + 1 < len(path_xy_m) and clear(path_xy_m[i], path_xy_m[j + 1]):
+            j += 1
+        out.append(path_xy_m[j])
+        i = j
+    return np.array(out)
 
 
 def add_course_rocks(world: PhysicsWorld, rocks: Rocks) -> None:

@@ -19,11 +19,14 @@ others go on):
 - heading error: mean |heading - bearing to the goal| over driving time (Fig. 25);
 - mission and driving time; compute per navigation cycle, stereo excluded;
 - truth_path_m: the shortest way from start to goal around the true boulders grown by
-  the rover's half-width and clearance (`course_rocks.truth_path_m`), and draws: how
+  the rover's half-width and clearance (`course_rocks.truth_way`), and draws: how
   many layouts were drawn to get one that leaves such a way. A layout that closes the
   grid's width is no course: no rover of that width could drive it, while the paper's
   rover drove its 30 % terrain; so a course is drawn again until its boulders leave a
-  way, and the fraction of layouts that did is reported.
+  way, and the fraction of layouts that did is reported;
+- truth_heading_error_deg: the heading error of that way pulled taut
+  (`TruthWay.heading_error_deg`), the reference the navigator's is read against: what
+  a rover that knew every boulder shows by taking the shortest way round them.
 
 A seed succeeds when the goal is reached with zero collisions.
 """
@@ -47,7 +50,7 @@ from sunsync.course_rocks import (
     corridor_ground,
     course_rocks,
     covered_fraction,
-    truth_path_m,
+    truth_way,
 )
 from sunsync.datasets.errors import SunsyncError
 from sunsync.datasets.scenarios import Scenario, load_scenario, load_terrain
@@ -96,14 +99,15 @@ class Course:
     goal_xy_m: tuple[float, float]
     rocks: Rocks
     covered_fraction: float
-    truth_path_m: float  # `course_rocks.truth_path_m` over the navigator's grid
+    truth_path_m: float  # `course_rocks.truth_way`'s length over the navigator's grid
+    truth_heading_error_deg: float  # that way's, pulled taut (`TruthWay.heading_error_deg`)
     draws: int  # layouts drawn until one left a way
 
 
 def make_course(scenario: Scenario, spec: CourseSpec, seed: int) -> Course:
     """Course `seed`: start, goal and the boulders of its corridor, drawn again (a new
     layout from the same seed) until the boulders leave a way for the rover's width
-    (`truth_path_m`), at most `MAX_DRAWS` times."""
+    (`truth_way`), at most `MAX_DRAWS` times."""
     sx, sy = scenario.mission.start_xy_m
     start = (float(sx), float(sy))
     goal = (float(sx + spec.length_m), float(sy))
@@ -118,10 +122,11 @@ def make_course(scenario: Scenario, spec: CourseSpec, seed: int) -> Course:
         rng = np.random.default_rng([seed, 8, round(spec.density_fraction * 1e6), draw])
         clear = np.array([start, goal])
         rocks = course_rocks(ground, spec.density_fraction, rng, clear, CLEAR_RADIUS_M)
-        way = truth_path_m(rocks, start, goal, grid_origin, grid_size, grow)
+        way = truth_way(rocks, start, goal, grid_origin, grid_size, grow)
         if way is not None:
             covered = covered_fraction(rocks, origin, size, COVERAGE_CELL_M)
-            return Course(seed, start, goal, rocks, covered, way, draw)
+            heading = way.heading_error_deg(goal, spec.config.goal_radius_m)
+            return Course(seed, start, goal, rocks, covered, way.length_m, heading, draw)
     raise SunsyncError(
         f"course {seed} at --density-fraction {spec.density_fraction}: none of {MAX_DRAWS} "
         f"boulder layouts leaves a way {2 * grow:.2f} m wide across the "
@@ -141,6 +146,7 @@ def run_course(
         row["boulders"] = len(course.rocks)
         row["covered_fraction"] = course.covered_fraction
         row["truth_path_m"] = course.truth_path_m
+        row["truth_heading_error_deg"] = course.truth_heading_error_deg
         row["draws"] = course.draws
         result = run_closed_loop(
             scenario,
@@ -178,6 +184,10 @@ def aggregate(spec: CourseSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
     heading = (
         sum(r["heading_error_deg"] * r["driving_s"] for r in ok) / driving if driving else None
     )
+    way = sum(r["truth_path_m"] for r in ok)
+    truth_heading = (
+        sum(r["truth_heading_error_deg"] * r["truth_path_m"] for r in ok) / way if way else None
+    )
     compute = [r["cycle_compute_ms_median"] for r in ok if r["cycle_compute_ms_median"]]
     rtf = [r["realtime_factor"] for r in ok]
     return {
@@ -195,6 +205,8 @@ def aggregate(spec: CourseSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
         # of the layouts drawn, the fraction whose boulders left a way (make_course)
         "passable_fraction": len(drawn) / sum(r["draws"] for r in drawn) if drawn else None,
         "heading_error_deg": heading,
+        # the shortest ways' own (weighted by their length): what the courses allow
+        "truth_heading_error_deg": truth_heading,
         "covered_fraction_mean": statistics.fmean(r["covered_fraction"] for r in ok)
         if ok
         else None,

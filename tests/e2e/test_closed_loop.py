@@ -3,21 +3,25 @@ navigation cycle uses"), and its small parts against slow references."""
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
+import scipy.integrate
+import scipy.optimize
 from sunsync.datasets.records import CmdArc
 from sunsync.datasets.scenarios import load_scenario, load_terrain
 from sunsync.localization.live_pose import compose_planar, planar_delta
 from sunsync.navigation.course_map import CourseGrid
 from sunsync.perception.traversability import TraversabilityMap, TraversabilityParams
-from sunsync.sim.rocks import Rocks, form_vertices_m, rock_forms
+from sunsync.sim.rocks import Rocks, empty_rocks, form_vertices_m, rock_forms
 from sunsync.sim.tiles import TileSpec
 
 from sunsync.closed_loop import ClosedLoopConfig, run_closed_loop, steering_command
 from sunsync.closed_loop_result import heading_errors_rad
-from sunsync.course_rocks import corridor_ground, course_rocks, covered_fraction, truth_path_m
+from sunsync.course_rocks import corridor_ground, course_rocks, covered_fraction, truth_way
 
 
 def test_planar_delta_then_compose_recovers_the_odometry_pose() -> None:
@@ -130,23 +134,74 @@ def test_truth_path_goes_round_a_wall_through_its_gap_and_is_none_when_closed() 
     origin, size, grow = (0.0, -10.0), (40.0, 20.0), 1.2
     ys = [y for y in np.arange(-10.0, 10.01, 0.5) if not 3.0 < y < 9.0]
     wall = _discs([(20.0, float(y)) for y in ys], 0.5)
-    got = truth_path_m(wall, (2.0, 0.0), (38.0, 0.0), origin, size, grow)
-    assert got is not None
+    way = truth_way(wall, (2.0, 0.0), (38.0, 0.0), origin, size, grow)
+    assert way is not None
+    got = way.length_m
     # the way through the gap: at least the straight legs via its centre (6 m off), at
     # most those plus the 8-connected grid's detour (<= 8.3 % over a straight line) and
     # a cell at each end
     via = 2 * math.hypot(18.0, 6.0)
     assert via - 0.4 <= got <= via * 1.083 + 0.4
     closed = _discs([(20.0, float(y)) for y in np.arange(-10.0, 10.01, 0.5)], 0.5)
-    assert truth_path_m(closed, (2.0, 0.0), (38.0, 0.0), origin, size, grow) is None
+    assert truth_way(closed, (2.0, 0.0), (38.0, 0.0), origin, size, grow) is None
     # a gap narrower than the grown rover (2.0 m between disc edges < 2 x 1.2 m) is closed
     narrow = [y for y in np.arange(-10.0, 10.01, 0.5) if not 4.6 < y < 7.4]
     assert (
-        truth_path_m(
+        truth_way(
             _discs([(20.0, y) for y in narrow], 0.5), (2.0, 0.0), (38.0, 0.0), origin, size, grow
         )
         is None
     )
+
+
+Point = Callable[[float], np.ndarray]
+
+
+def _heading_error_by_quad(vertices: np.ndarray, goal: np.ndarray, stop_m: float) -> float:
+    """The mean |heading - bearing to the goal| along a polyline, by adaptive quadrature
+    over each segment's length: the slow obvious reference for `TruthWay`."""
+    total, length = 0.0, 0.0
+    for a, b in itertools.pairwise(vertices):
+        seg = float(np.hypot(*(b - a)))
+        heading = math.atan2(b[1] - a[1], b[0] - a[0])
+
+        def point(s: float, a: np.ndarray = a, b: np.ndarray = b, seg: float = seg) -> np.ndarray:
+            return a + (b - a) * s / seg
+
+        def err(s: float, heading: float = heading, point: Point = point) -> float:
+            to_goal = goal - point(s)
+            d = heading - math.atan2(to_goal[1], to_goal[0])
+            return abs(math.atan2(math.sin(d), math.cos(d)))
+
+        # the part of the segment outside the stop radius (a disc: an interval)
+        hi = seg
+        if np.hypot(*(goal - b)) <= stop_m:
+            hi = scipy.optimize.brentq(
+                lambda s, point=point: float(np.hypot(*(goal - point(s)))) - stop_m, 0.0, seg
+            )
+        total += scipy.integrate.quad(err, 0.0, hi, limit=200)[0]
+        length += hi
+    return math.degrees(total / length)
+
+
+def test_the_truth_ways_heading_error_straight_and_round_a_wall() -> None:
+    origin, size, grow = (0.0, -10.0), (40.0, 20.0), 1.2
+    free = truth_way(empty_rocks(), (2.0, 0.0), (38.0, 0.0), origin, size, grow)
+    assert free is not None
+    assert free.taut_xy_m.tolist() == [[2.0, 0.0], [38.0, 0.0]]  # pulled straight
+    assert free.heading_error_deg((38.0, 0.0), 2.0) == pytest.approx(0.0, abs=1e-9)
+    # the wall of the test above: the taut way bends at the grown gap's near corners
+    ys = [y for y in np.arange(-10.0, 10.01, 0.5) if not 3.0 < y < 9.0]
+    way = truth_way(_discs([(20.0, float(y)) for y in ys], 0.5), (2.0, 0.0), (38.0, 0.0),
+                    origin, size, grow)  # fmt: skip
+    assert way is not None
+    taut = way.taut_xy_m
+    assert 3 <= len(taut) <= 8  # a few straight legs, not the grid's staircase
+    assert np.all(np.abs(taut[1:-1, 1] - 6.0) < 1.5)  # through the gap, 6 m off the line
+    got = way.heading_error_deg((38.0, 0.0), 2.0)
+    want = _heading_error_by_quad(taut, np.array([38.0, 0.0]), 2.0)
+    assert got == pytest.approx(want, abs=0.05)  # 5 cm sampling against quadrature, deg
+    assert 10.0 < got < 40.0  # a 6 m detour over 36 m turns the rover well off the bearing
 
 
 def _boulder(x_m: float, y_m: float, z_m: float, diameter_m: float) -> Rocks:
