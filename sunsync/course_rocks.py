@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from sunsync.closed_loop_result import heading_errors_rad
 from sunsync.datasets.terrain import Dem
 from sunsync.navigation.grid_dijkstra import dijkstra_to_goal
 from sunsync.sim.ground import refine_ground
@@ -193,12 +194,10 @@ class TruthWay:
         k = np.repeat(np.arange(len(seg)), n)
         frac = (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n) + 0.5) / n[k]
         p = a[k] + frac[:, None] * seg[k]
-        to_goal = np.asarray(goal_xy_m) - p
-        keep = np.hypot(to_goal[:, 0], to_goal[:, 1]) > stop_radius_m
+        keep = np.hypot(*(np.asarray(goal_xy_m) - p).T) > stop_radius_m
         heading = np.arctan2(seg[k, 1], seg[k, 0])
-        bearing = np.arctan2(to_goal[:, 1], to_goal[:, 0])
-        err = np.abs(np.angle(np.exp(1j * (heading - bearing))))
-        return float(np.degrees(err[keep].mean())) if np.any(keep) else 0.0
+        err = heading_errors_rad(np.column_stack([p, heading])[keep], goal_xy_m)
+        return float(np.degrees(err.mean())) if err.size else 0.0
 
 
 def truth_way(
