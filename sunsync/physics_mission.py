@@ -8,10 +8,11 @@ GTSAM-fused pose, D* with arcs, the steering controller) in one world that persi
 across legs. The robot's other processes are `sunsync.onboard`'s, wired as at
 kinematic fidelity: at every navigation cycle (1.5 Hz) the records since the last go
 through the pose tracker, the executive, the health monitor, sliding autonomy and the
-scripted operator. A leg ends when the estimated pose is within the executive's
-arrival distance of the node (WAYPOINT_M of a node the plan drives straight through),
-when the executive moves on, when the rover passed
-the node within PASS_M and is leaving it (the next leg skips it), on a replan (late,
+scripted operator. A leg ends when the estimated pose is near enough the node
+(ARRIVAL_MARGIN_M inside the executive's arrival distance, or WAYPOINT_M of a node the
+plan drives straight through; the rover then stands one dGPS fix period, so that the
+executive sees it there), when the executive moves on, when the rover passed the node
+within PASS_M and is leaving it (the next leg skips it), on a replan (late,
 or short of energy: the next leg follows the new plan), at a delay, or after
 HOLD_PHYSICS_S stopped by a fault or a mode. An early arrival waits until the plan
 leaves the node. A route node not reached in MAX_LEG_TRIES legs in a row is given up
@@ -110,6 +111,10 @@ LEAVING_M = 1.0  # farther than the closest approach by this much: leaving
 # patch steeper than 15 deg, and every leg to it ended stuck 6-7 m short, rocking
 # between a reverse and a forward arc (assumed: a third of a cell)
 WAYPOINT_M = 8.0
+# A leg to a goal or a stop ends this far inside the executive's arrival distance: the
+# fused pose and the executive's track (the latest dGPS fix and odometry since) differ
+# by the localization error (p95 7.8 cm over session 12's 24 h run; assumed: 6x that)
+ARRIVAL_MARGIN_M = 0.5
 LOOK_EVERY_S = 30.0  # a rover parked by a fault looks with its cameras this often
 # Freed C heap is handed back to the OS this often (mission time; see `heap_trimmer`)
 TRIM_EVERY_S = 60.0
@@ -358,6 +363,8 @@ class PhysicsMission:
                 continue
             target = self._beyond_passed(target)
             legs.append(self._leg(target, leg_arrival_m(ex.route, ex.node, target)))
+            if legs[-1]["ended_by"] == "goal":
+                self._settle(until_ns)
             key = (round(target[0], 1), round(target[1], 1))
             # a leg that could not drive at all counts as a try too (no endless loop)
             failed = legs[-1]["ended_by"] == "stuck" or self.loop.world.t_ns == t
@@ -401,6 +408,16 @@ class PhysicsMission:
             "blocked_cycles": res.blocked_cycles,
             "wall_s": round(res.wall_s, 2),
         }
+
+    def _settle(self, stop_ns: int) -> None:
+        """Stand one dGPS fix period where the leg stopped, so that the executive sees
+        the rover there. A leg ends on the fused pose at a navigation cycle (1.5 Hz),
+        while the executive's track moves on at each fix (`PoseTracker`; 1 Hz on
+        Hyperion): its last look at a leg to the final node could be from 3.1 m out,
+        and a rover that stopped there shows it nothing new (the 24 h run of session
+        12 stood at home, and its three zero-length legs there ended it as stuck)."""
+        period_ns = round(NS_PER_S / self.scenario.sensors.gnss_rate_hz)
+        self._park(self.loop.world.t_ns + period_ns, stop_ns)
 
     def _give_up(self, target: tuple[float, float]) -> bool:
         """After MAX_LEG_TRIES failed legs to `target`: a goal ends the mission (True);
@@ -763,7 +780,9 @@ def run_physics_mission(
         bag.write("/plan/waypoints", plan.waypoints_record())
         bag.write("/autonomy/mode", onboard.autonomy.changes[0].record())
         config = ClosedLoopConfig(
-            goal_radius_m=onboard.executive.config.arrive_m,  # a leg's goal region
+            # a leg's goal region: inside the executive's arrival distance, so that
+            # where the fused pose ends a leg the executive's dGPS track is there too
+            goal_radius_m=onboard.executive.config.arrive_m - ARRIVAL_MARGIN_M,
             stereo_size_px=inputs.stereo_size_px or ClosedLoopConfig.stereo_size_px,
         )
         mission = PhysicsMission(

@@ -2,6 +2,7 @@
 two legs driven by the navigation cycle in the pybullet world, the robot's processes live,
 power truth integrated, one bag."""
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -24,10 +25,15 @@ from sunsync.datasets.records import (
     Odometry,
     PowerTelemetry,
 )
+from sunsync.datasets.scenarios import load_scenario
+from sunsync.planning.plan import Plan
+from sunsync.planning.tempest import plan_tempest
 
 from sunsync import physics_mission
 from sunsync.closed_loop import ClosedLoop
 from sunsync.mission import Fidelity, run_mission
+from sunsync.plan_npz import write_plan_npz
+from sunsync.plan_run import planning_context, tempest_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from scenario_helpers import MISSION_SUMMARY_FIELDS
@@ -159,3 +165,42 @@ def test_a_tripped_axle_is_swung_back_by_the_field_operator_and_the_leg_driven(
     assert s["collisions"] == 0
     # turning the axle on the spot is not driving: the driven time stays autonomous
     assert s["autonomy_fraction"]["autonomous"] > 0.99
+
+
+def _first_nodes_plan(nodes: int) -> Plan:
+    """A stand-in plan: devon-2001's TEMPEST plan up to its `nodes`-th route node, which
+    is made its only goal and where it ends (no replanner: not TEMPEST's own)."""
+    scenario = load_scenario("devon-2001")
+    ctx = planning_context(scenario)
+    plan = plan_tempest(scenario, ctx.dem, ctx.sun, ctx.lighting, tempest_config(scenario)).plan
+    moved = np.flatnonzero(np.concatenate([[True], plan.speed_mps[:-1] > 0.0]))
+    k = int(moved[nodes])
+    cut = {f: getattr(plan, f)[: k + 1] for f in ("t_ns", "xy_m", "yaw_rad", "energy_wh",
+           "solar_w", "load_w")}  # fmt: skip
+    speed = plan.speed_mps[: k + 1].copy()
+    speed[-1] = 0.0
+    return dataclasses.replace(
+        plan, planner="stand-in", speed_mps=speed, goal_sample=np.array([k]), action=None,
+        required_wh=None, **cut,
+    )  # fmt: skip
+
+
+def test_the_mission_ends_completed_at_its_final_goal(tmp_path: Path) -> None:
+    """The last leg reaches the final goal and the executive counts it: the mission ends
+    completed. The 24 h run of session 12 stood at home instead, while the executive's
+    last look at the rover was from 3.1 m out, and ended stuck after three zero-length
+    legs there. With dGPS fixes 5 s apart that look is well behind the fused pose, and
+    the mission ended so before `PhysicsMission._settle`."""
+    plan_file = tmp_path / "plan.npz"
+    write_plan_npz(_first_nodes_plan(2), "devon-2001", plan_file)
+    scenario = load_scenario("devon-2001")
+    # a dGPS fix every 5 s: the executive's track lags the fused pose by up to 1.5 m
+    slow = dataclasses.replace(scenario.sensors, gnss_rate_hz=0.2)
+    scenario = dataclasses.replace(scenario, sensors=slow)
+    s = run_mission(
+        scenario, tmp_path / "out", Fidelity.PHYSICS, plan_file=plan_file, profile="minimal"
+    ).summary
+    assert s["outcome"] == "completed", s["legs"]
+    assert s["reached_final_goal"]
+    assert all(leg["distance_m"] > 0.0 for leg in s["legs"]), s["legs"]  # no empty legs
+    assert s["collisions"] == 0
