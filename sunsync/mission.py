@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import enum
 import gc
+import resource
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -62,6 +63,15 @@ class Planner(enum.Enum):
 class MissionOutputs:
     summary: dict[str, Any]
     summary_path: Path
+
+
+def peak_rss_bytes() -> int:
+    """This process's peak resident set plus that of its largest ended child (the
+    stereo worker at physics fidelity, joined when the world closes): an upper bound on
+    the run's peak memory. Both are the process's peaks so far (Linux reports KiB)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return int(own + child) * 1024
 
 
 def run_mission(
@@ -122,6 +132,7 @@ def run_mission(
             lap("rerun")
         summary["stage_wall_s"] = {k: round(v, 3) for k, v in stages.items()}
         summary["wall_s"] = round(time.perf_counter() - wall0, 2)
+        summary["peak_rss_bytes"] = peak_rss_bytes()
         summary_path = out_dir / "summary.json"
         write_json_atomic(summary_path, summary)
         return MissionOutputs(summary, summary_path)

@@ -35,8 +35,11 @@ class FigureRow:
         return asdict(self)
 
 
-def figure_rows(summary: dict[str, Any], wall_s: float, peak_rss_bytes: int) -> list[FigureRow]:
-    """The issue's table for one run's summary.json."""
+def figure_rows(
+    summary: dict[str, Any], wall_s: float, peak_rss_bytes: int | None
+) -> list[FigureRow]:
+    """The issue's table for one run's summary.json (`peak_rss_bytes` None: not measured,
+    as in the summary of a run from before the field)."""
     s = summary
     start, end, low = s["battery_start_wh"], s["battery_end_wh"], s["battery_min_wh"]
     reserve = s["reserve_wh"]
@@ -114,10 +117,10 @@ def figure_rows(summary: dict[str, Any], wall_s: float, peak_rss_bytes: int) -> 
         ),
         FigureRow(
             "peak memory (RSS)",
-            round(peak_rss_bytes / 2**30, 3),
+            None if peak_rss_bytes is None else round(peak_rss_bytes / 2**30, 3),
             "GiB",
             "<= 3 GiB",
-            bool(peak_rss_bytes <= PEAK_RSS_MAX_BYTES),
+            None if peak_rss_bytes is None else bool(peak_rss_bytes <= PEAK_RSS_MAX_BYTES),
         ),
         FigureRow(
             "bag size (mission profile)",

@@ -15,6 +15,7 @@ MISSION_SUMMARY_FIELDS = frozenset(
         "scenario", "fidelity", "seed", "distance_m", "duration_s", "wall_s",
         "battery_start_wh", "battery_end_wh", "battery_min_wh", "reserve_wh",
         "autonomy_fraction", "collisions", "replans", "faults", "ate_rmse_m", "bag", "report",
+        "peak_rss_bytes",
     }
 )  # fmt: skip
 

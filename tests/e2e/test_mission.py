@@ -42,6 +42,9 @@ def test_summary_has_every_field_and_nulls_for_the_uncomputed(mission) -> None: 
     assert 1000.0 < summary["distance_m"] < 1600.0
     assert summary["battery_min_wh"] <= summary["battery_end_wh"] <= summary["battery_start_wh"]
     assert 0.0 < summary["ate_rmse_m"] < 0.1  # 3 cm dGPS, 1 Hz keyframes: a few cm
+    # numpy, gtsam and open3d alone are over 100 MiB resident (no upper bound here: it
+    # is this test process's peak, which earlier tests in it may have set)
+    assert summary["peak_rss_bytes"] > 100 * 2**20
     assert Path(summary["report"]).read_text().startswith("<!doctype html>")
     figures = ("snapshots", "route", "battery", "pointing", "power", "autonomy", "timeline")
     for name in (*figures, "heading", "progress"):

@@ -259,6 +259,10 @@ def test_figure_rows_judge_each_target() -> None:
     assert bad["battery at the end"] is False and bad["localization ATE (unaligned, map)"] is False
     assert bad["circuit length"] is False and bad["collisions"] is False
     assert bad["wall time"] is False and bad["peak memory (RSS)"] is False
+    # a summary from before peak_rss_bytes: not measured, so neither pass nor fail
+    unmeasured = {r.figure: r for r in figure_rows(_summary(), 50.0, None)}
+    assert unmeasured["peak memory (RSS)"].value is None
+    assert unmeasured["peak memory (RSS)"].passed is None
 
 
 def test_physics_wall_target_is_30_minutes_per_mission_day() -> None:
