@@ -1,5 +1,5 @@
-"""The pose the closed loop navigates by: the GTSAM iSAM2 fuser's latest keyframe
-(`localization.online.OnlineFuser`: wheel odometry, dGPS fixes, dual-antenna heading
+"""The pose the closed loop navigates by: the GTSAM fixed-lag fuser's latest keyframe
+(`localization.online.OnlineFuser` over LIVE_LAG_S: wheel odometry, dGPS fixes, dual-antenna heading
 and tilt), carried forward to the present by the wheel odometry since that keyframe.
 
 Table 3, step 1 reads the robot's pose "from the state estimator"; a keyframe is
@@ -30,6 +30,10 @@ from sunsync.localization.online import OnlineEstimate, OnlineFuser
 from sunsync.localization.sensor_set import Extrinsic
 
 FloatArray = NDArray[np.float64]
+# The fuser smooths this much of the newest keyframes and marginalizes the rest, so that
+# a navigation cycle costs the same late in a mission as early (`OnlineFuser`; assumed:
+# two of the parked keyframe heartbeats, 60 s, and 240 keyframes while driving)
+LIVE_LAG_S = 120.0
 
 
 def planar_delta(from_xy_yaw: FloatArray, to_xy_yaw: FloatArray) -> tuple[float, float, float]:
@@ -60,7 +64,7 @@ class FusedPose:
     """Feeds the fuser and answers T_map_base at the latest odometry stamp."""
 
     def __init__(self, frame: EnuFrame, extrinsics: Mapping[str, Extrinsic] | None = None) -> None:
-        self.fuser = OnlineFuser(enu_frame=frame, extrinsics=extrinsics)
+        self.fuser = OnlineFuser(enu_frame=frame, extrinsics=extrinsics, lag_s=LIVE_LAG_S)
         self._odom_t_ns: list[int] = []
         self._odom_xy_yaw: list[tuple[float, float, float]] = []
         self._first_fix_ns: int | None = None

@@ -2,6 +2,13 @@
 (the same `graph.KeyframeGraph` as batch) go into an incremental smoother, and
 `update()` answers with the latest keyframe's pose and marginal covariance.
 
+With `lag_s` the smoother is gtsam's IncrementalFixedLagSmoother instead: keyframes
+older than `lag_s` before the newest are marginalized out, so that an update costs the
+same after a day of driving as after a minute. Over the whole graph iSAM2's update grew
+with it: fed the 18 h physics mission of session 12 (48k keyframes), the navigation
+cycle's `update()` took a median 2.9 ms at 4-6k keyframes and 24 ms at 46-48k. The live
+pose (`live_pose.FusedPose`) uses a lag; the full smoother remains for `trajectory()`.
+
 Keyframes follow batch's rule (`keyframes.keyframes_after`) on the candidate
 stream. A candidate is only decided once records more than `gnss_association_s` newer
 have arrived, so that a fix stamped just after it can still anchor it, as in batch.
@@ -23,6 +30,7 @@ from typing import Any
 import gtsam
 import numpy as np
 from numpy.typing import NDArray
+from sunsync.datasets.errors import FusionError
 from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import GnssFix, GnssHeading, ImuSample, Odometry, Tilt
 from sunsync.localization.batch import candidates, extract
@@ -75,6 +83,7 @@ class OnlineFuser:
         imu_use: frozenset[str] = frozenset(),
         extrinsics: Mapping[str, Extrinsic] | None = None,
         enu_frame: EnuFrame | None = None,
+        lag_s: float | None = None,
     ) -> None:
         self.cfg = config
         self.template = SensorSet(
@@ -86,7 +95,18 @@ class OnlineFuser:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(0.01)
         params.relinearizeSkip = 1
-        self.isam = gtsam.ISAM2(params)
+        # a keyframe's factors join it to the one before, at most a heartbeat earlier
+        if lag_s is not None and not lag_s > config.heartbeat_s:
+            raise FusionError(
+                f"OnlineFuser lag_s = {lag_s}: use more than the keyframe heartbeat "
+                f"({config.heartbeat_s} s), or None to smooth every keyframe"
+            )
+        self.lag_s = lag_s
+        self.isam: gtsam.ISAM2 | gtsam.IncrementalFixedLagSmoother = (
+            gtsam.ISAM2(params)
+            if lag_s is None
+            else gtsam.IncrementalFixedLagSmoother(lag_s, params)
+        )
         self.buf = _Buffers()
         self.key_t_ns: list[int] = []
         self.estimate = gtsam.Values()
@@ -179,8 +199,17 @@ class OnlineFuser:
 
     def _commit(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, t_ns: int) -> None:
         """iSAM2 update; only the latest keyframe's variables are read back (the next
-        keyframe's prediction needs no more), so the cost does not grow with the graph."""
-        self.isam.update(graph, values)
+        keyframe's prediction needs no more), so the cost does not grow with the graph.
+        The fixed-lag smoother stamps the new variables (seconds after the first
+        keyframe, which keeps the float's resolution)."""
+        if isinstance(self.isam, gtsam.ISAM2):
+            self.isam.update(graph, values)
+        else:
+            t0_ns = self.key_t_ns[0] if self.key_t_ns else t_ns
+            stamps = gtsam.FixedLagSmootherKeyTimestampMap()
+            for key in values.keys():  # noqa: SIM118 - gtsam.Values is not iterable
+                stamps.insert((key, (t_ns - t0_ns) / 1e9))
+            self.isam.update(graph, values, stamps)
         k = len(self.key_t_ns)
         self.key_t_ns.append(t_ns)
         latest = gtsam.Values()
@@ -212,6 +241,11 @@ class OnlineFuser:
 
     def trajectory(self) -> FusedTrajectory:
         """The smoothed keyframes so far, shifted as batch's (origin at the first)."""
+        if not isinstance(self.isam, gtsam.ISAM2):
+            raise FusionError(
+                f"this OnlineFuser keeps the last {self.lag_s} s of keyframes only; "
+                "construct it with lag_s=None to smooth the whole trajectory"
+            )
         kt = np.asarray(self.key_t_ns, dtype=np.int64)
         return extract(
             self.isam.calculateEstimate(), kt, self._streams(), self.isam.getFactorsUnsafe(), []
