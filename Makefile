@@ -1,5 +1,6 @@
 # Two commands do all of the set-up on a fresh Debian machine (as root):
 #   make mission   install, then run a full mission on the default scenario
+#                  (FIDELITY=physics for the pybullet world; OUT=DIR for the outputs)
 #   make test      install, then run the test suite
 # Re-running either is fast: the install step is skipped while pyproject.toml
 # and requirements.lock are unchanged.
@@ -15,11 +16,13 @@ SOURCES := $(shell find datasets sim planning localization perception navigation
              -name '*.py' -o -name '*.msg' -o -name '*.toml' 2>/dev/null | sort)
 LINKED  := $(VENV)/.linked-$(shell echo $(SOURCES) | cksum | cut -d' ' -f1)
 OUT    ?= runs/default
+# kinematic: about a minute; physics: the whole robot in pybullet, two hours or more
+FIDELITY ?= kinematic
 
 .PHONY: mission test install system-deps lint clean
 
 mission: $(STAMP)
-	$(BIN)/sunsync mission run --out $(OUT)
+	$(BIN)/sunsync mission run --fidelity $(FIDELITY) --out $(OUT)
 
 test: $(STAMP)
 	$(BIN)/pytest

@@ -104,8 +104,11 @@ def mission_run(
     ] = False,
     stereo_px: Annotated[
         str,
-        typer.Option(help="Physics fidelity: stereo resolution WxH (320x240: faster, noisier)."),
-    ] = "640x480",
+        typer.Option(
+            help="Physics fidelity: stereo resolution WxH (640x480, the paper's cameras: "
+            "about 2.4x slower, cleaner maps)."
+        ),
+    ] = "320x240",
     json_out: JsonFlag = False,
 ) -> None:
     """Plan and run a full mission; write DIR/mission_bag, DIR/report.html, DIR/summary.json."""

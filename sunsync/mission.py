@@ -99,8 +99,8 @@ def run_mission(
     `plan_file` runs a plan saved by `sunsync plan` (plan.npz) instead of planning; its
     own planner decides whether the executive may replan (TEMPEST's may). `rerun` also
     writes the bag as a rerun recording, DIR/mission.rrd (`sunsync view`'s).
-    `stereo_size_px` is the physics fidelity's camera resolution (default: the closed
-    loop's, `sunsync.closed_loop.ClosedLoopConfig`)."""
+    `stereo_size_px` is the physics fidelity's camera resolution (default:
+    `sunsync.physics_mission.MISSION_STEREO_PX`, 320 x 240)."""
     if profile not in PROFILES:
         raise SunsyncError(f"unknown recording profile {profile!r}; choose from {sorted(PROFILES)}")
     wall0 = time.perf_counter()

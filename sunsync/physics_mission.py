@@ -142,6 +142,10 @@ ORIENT_TOL_RAD = math.radians(25.0)
 ORIENT_EVERY_S = 1800.0
 ORIENT_TRIES = 2
 NS_PER_S = 1_000_000_000
+# A mission's cameras: 320 x 240 meets the perception figures (BENCHMARKS.md) and drives
+# about 2.4x faster than the paper's 640 x 480, with noisier maps; the 24 h runs of
+# BENCHMARKS.md use it
+MISSION_STEREO_PX = (320, 240)
 
 
 @dataclass(frozen=True)
@@ -749,7 +753,7 @@ class PhysicsInputs:
     seed: int
     until_ns: int  # the mission is stopped at this time at the latest
     record: RecordingProfile
-    stereo_size_px: tuple[int, int] | None = None  # None: the closed loop's default
+    stereo_size_px: tuple[int, int] | None = None  # None: MISSION_STEREO_PX
 
 
 def run_physics_mission(
@@ -783,7 +787,7 @@ def run_physics_mission(
             # a leg's goal region: inside the executive's arrival distance, so that
             # where the fused pose ends a leg the executive's dGPS track is there too
             goal_radius_m=onboard.executive.config.arrive_m - ARRIVAL_MARGIN_M,
-            stereo_size_px=inputs.stereo_size_px or ClosedLoopConfig.stereo_size_px,
+            stereo_size_px=inputs.stereo_size_px or MISSION_STEREO_PX,
         )
         mission = PhysicsMission(
             sc, ctx.dem, plan, sun, ctx.lighting, onboard, inputs.timeline, bag, inputs.seed,
