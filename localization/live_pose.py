@@ -61,10 +61,16 @@ def estimate_matrix(est: OnlineEstimate) -> FloatArray:
 
 
 class FusedPose:
-    """Feeds the fuser and answers T_map_base at the latest odometry stamp."""
+    """Feeds the fuser and answers T_map_base at the latest odometry stamp (`lag_s`
+    None: the full smoother, for comparison)."""
 
-    def __init__(self, frame: EnuFrame, extrinsics: Mapping[str, Extrinsic] | None = None) -> None:
-        self.fuser = OnlineFuser(enu_frame=frame, extrinsics=extrinsics, lag_s=LIVE_LAG_S)
+    def __init__(
+        self,
+        frame: EnuFrame,
+        extrinsics: Mapping[str, Extrinsic] | None = None,
+        lag_s: float | None = LIVE_LAG_S,
+    ) -> None:
+        self.fuser = OnlineFuser(enu_frame=frame, extrinsics=extrinsics, lag_s=lag_s)
         self._odom_t_ns: list[int] = []
         self._odom_xy_yaw: list[tuple[float, float, float]] = []
         self._first_fix_ns: int | None = None
