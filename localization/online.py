@@ -5,10 +5,11 @@
 With `lag_s` the smoother is gtsam's IncrementalFixedLagSmoother instead: keyframes
 older than `lag_s` before the newest are marginalized out, so that an update costs the
 same after a day of driving as after a minute. Over the whole graph iSAM2's update grew
-with it: fed the records of session 12's 18 h physics mission (48k keyframes, 78k
-navigation cycles), `update()` took a median 1.2 ms over the first 4k keyframes and
-21-37 ms from 36k on, 875 s in all; with a 120 s lag 0.6-2 ms throughout, 113 s in
-all, and the live poses within 2.8 mm of the full smoother's. The live pose
+with it: fed the whole bag of session 12's 18 h physics mission (62k keyframes, 97.5k
+navigation cycles, `benchmarks/live_fuser_replay.py`), `update()` took a median 1.9 ms
+over the first 4k keyframes and 26-38 ms from 52k on, 862 s in all; with a 120 s lag
+0.6-2 ms throughout, 132 s in all, and the live poses within 2.8 mm of the full
+smoother's. The live pose
 (`live_pose.FusedPose`) uses a lag; the full smoother remains for `trajectory()`.
 
 Keyframes follow batch's rule (`keyframes.keyframes_after`) on the candidate
