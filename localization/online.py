@@ -9,8 +9,8 @@ with it: fed the whole bag of session 12's 18 h physics mission (62k keyframes, 
 navigation cycles, `benchmarks/live_fuser_replay.py`), `update()` took a median 1.9 ms
 over the first 4k keyframes and 26-38 ms from 52k on, 862 s in all; with a 120 s lag
 0.6-2 ms throughout, 132 s in all, and the live poses within 2.8 mm of the full
-smoother's. The live pose
-(`live_pose.FusedPose`) uses a lag; the full smoother remains for `trajectory()`.
+smoother's. The live pose (`live_pose.FusedPose`) uses a lag; the full smoother remains
+for `trajectory()`.
 
 Keyframes follow batch's rule (`keyframes.keyframes_after`) on the candidate
 stream. A candidate is only decided once records more than `gnss_association_s` newer

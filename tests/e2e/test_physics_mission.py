@@ -26,6 +26,7 @@ from sunsync.datasets.records import (
     PowerTelemetry,
 )
 from sunsync.datasets.scenarios import load_scenario
+from sunsync.navigation.executive import Route
 from sunsync.planning.plan import Plan
 from sunsync.planning.tempest import plan_tempest
 
@@ -173,8 +174,7 @@ def _first_nodes_plan(nodes: int) -> Plan:
     scenario = load_scenario("devon-2001")
     ctx = planning_context(scenario)
     plan = plan_tempest(scenario, ctx.dem, ctx.sun, ctx.lighting, tempest_config(scenario)).plan
-    moved = np.flatnonzero(np.concatenate([[True], plan.speed_mps[:-1] > 0.0]))
-    k = int(moved[nodes])
+    k = int(np.searchsorted(plan.t_ns, Route.of(plan).arrive_ns[nodes]))
     cut = {f: getattr(plan, f)[: k + 1] for f in ("t_ns", "xy_m", "yaw_rad", "energy_wh",
            "solar_w", "load_w")}  # fmt: skip
     speed = plan.speed_mps[: k + 1].copy()
