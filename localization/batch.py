@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 from sunsync.datasets.errors import FusionError
 from sunsync.localization.fusion import FusedTrajectory, FusionConfig, lm_params
-from sunsync.localization.graph import KeyframeGraph, X, pose_covariance_world
+from sunsync.localization.graph import GnssLockout, KeyframeGraph, X, pose_covariance_world
 from sunsync.localization.keyframes import select_keyframes_all
 from sunsync.localization.streams import Streams, nearest_within
 
@@ -107,17 +107,15 @@ def build_graph(
     if first.gnss_sigma_m is not None:
         pos_var = float(np.max(first.gnss_sigma_m) ** 2)
     rejected = 0
-    reset_ns = round(config.gnss_gate_reset_s * 1e9)
-    fix_ns = int(keyframe_t_ns[0]) if first.gnss_sigma_m is not None else None
+    lockout = GnssLockout(config.gnss_lockout_fixes)
     for k in range(1, len(keyframe_t_ns)):
         cov = np.diag([tilt_var, tilt_var, rot_var, pos_var, pos_var, pos_var])
-        gate = fix_ns is None or int(keyframe_t_ns[k]) - fix_ns < reset_ns
-        f = builder.next(k, values, cov, gate)
+        f = builder.next(k, values, cov, lockout.reanchor)
+        lockout.saw(f)
         graph.push_back(f.graph)
         values.insert(f.values)
         rejected += f.gnss_rejected
         if f.gnss_sigma_m is not None:
-            fix_ns = int(keyframe_t_ns[k])
             pos_var = float(np.max(f.gnss_sigma_m) ** 2)
         elif f.predicted_position_cov is not None:
             pos_var = float(np.max(np.diag(f.predicted_position_cov)))

@@ -53,12 +53,12 @@ class FusionConfig:
     gnss_floor_m: float = 0.01  # never trust a fix more than this, whatever it claims
     gnss_default_sigma_m: float = 5.0  # a fix without covariance: a stand-alone receiver
     gnss_association_s: float = 0.05  # a measurement within this of a keyframe is attached to it
-    # a fix this long after the last one accepted is taken ungated (Huber still bounds
-    # it): a pose that drifted through a drop-out beyond what its covariance allows
-    # otherwise gated out every later fix, for good while parked (the covariance stops
-    # growing when the rover does; likely why a 24-hour physics run's pose was up to
-    # 1.1 m off while it stood)
-    gnss_gate_reset_s: float = 10.0
+    # the fixes rejected in a row after which the gate's next rejection re-anchors the
+    # pose instead (graph.GnssLockout): two, so that a lone bad fix is still rejected and
+    # a wedged or slipping rover's pose is back on its fixes within two (assumed; the
+    # simulated dGPS and Devon Island's, as the paper reports it, have no bursts of bad
+    # fixes)
+    gnss_lockout_fixes: int = 2
     huber_k: float = 1.345
     heading_floor_rad: float = 1e-3  # dual-antenna heading: never better than 0.06 deg
     tilt_floor_rad: float = 1e-3

@@ -9,7 +9,8 @@ bias B(k). Factors added at keyframe k:
   velocity the odometry measures), or, with neither, a random walk bounded by
   `unmodelled_speed_mps`;
 - dGPS: GPSFactor (GPSFactorArm for an antenna offset) with a Huber model,
-  gated on the Mahalanobis distance to the prediction;
+  gated on the Mahalanobis distance to the prediction; after a lockout (`GnssLockout`)
+  a fix the gate rejects re-anchors the keyframe instead;
 - dual-antenna heading and pitch: AttitudeFactorPose3 on the antenna baseline
   (2-DoF: yaw and pitch, roll unobserved);
 - tilt roll and pitch: AttitudeFactorPose3 on the up axis (2-DoF);
@@ -70,6 +71,38 @@ class KeyframeFactors:
     gnss_rejected: int = 0
     gnss_sigma_m: FloatArray | None = None  # the attached fix's floored 1-sigma per axis
     predicted_position_cov: FloatArray | None = None  # 3 x 3, world axes
+
+
+@dataclass
+class GnssLockout:
+    """When the GNSS gate stops doubting the receiver and doubts the dead reckoning.
+
+    The gate rejects a fix beyond the chi-square 99.9 % bound of the predicted
+    position. That guards the pose against a bad fix, and shuts it out of every good
+    one once the dead reckoning itself has gone wrong beyond its covariance: wheels that
+    turn while the rover stands wedged, or slip through a drop-out. In issue 8's 24-hour
+    physics run (session 13, 12.0 h) the rover stood wedged for 2 minutes while its
+    wheel odometry read up to 0.08 m/s; the fixes (3 cm) were rejected, and the pose
+    drifted 1.5 m from them. So after `fixes - 1` rejected fixes in a row, the next one
+    the gate rejects re-anchors its keyframe (`KeyframeGraph.next(reanchor=True)`):
+    the fix is taken and that step's motion factors are loosened to the unmodelled
+    bounds. A lone bad fix is still rejected."""
+
+    fixes: int
+    rejected_in_a_row: int = 0
+
+    @property
+    def reanchor(self) -> bool:
+        """Whether a fix the gate rejects at the next keyframe re-anchors it."""
+        return self.rejected_in_a_row + 1 >= self.fixes
+
+    def saw(self, factors: KeyframeFactors) -> None:
+        """Counts a keyframe's fix: rejected, or taken (a keyframe without one counts
+        neither way, so a drop-out does not end a lockout)."""
+        if factors.gnss_rejected:
+            self.rejected_in_a_row += 1
+        elif factors.gnss_sigma_m is not None:
+            self.rejected_in_a_row = 0
 
 
 def pose_covariance_world(rotation: FloatArray, cov_tangent: FloatArray) -> FloatArray:
@@ -325,14 +358,16 @@ class KeyframeGraph:
     # --- one keyframe -----------------------------------------------------------------
 
     def next(
-        self, j: int, prev: gtsam.Values, prev_cov_tangent: FloatArray, gate: bool = True
+        self, j: int, prev: gtsam.Values, prev_cov_tangent: FloatArray, reanchor: bool = False
     ) -> KeyframeFactors:
         """Keyframe j of this run (global k0 + j): the motion factor from j-1 (whose
         estimate is in `prev` and whose 6 x 6 covariance, Pose3 tangent, is
         `prev_cov_tangent`) and the absolute factors, with a predicted initial value.
-        The GNSS gate (off with `gate` False) compares a fix with the predicted position
-        and its covariance: the previous position's, its heading error swung over the
-        step (R [d]x P_rot [d]x^T R^T), and the motion's."""
+        The GNSS gate compares a fix with the predicted position and its covariance: the
+        previous position's, its heading error swung over the step (R [d]x P_rot [d]x^T
+        R^T), and the motion's. With `reanchor` (`GnssLockout`) a fix the gate rejects is
+        taken, and the step's odometry and visual-odometry factors are loosened to the
+        unmodelled bounds instead (IMU preintegration is not)."""
         out = KeyframeFactors()
         k = self.k0 + j
         pose_prev = prev.atPose3(X(k - 1))
@@ -342,33 +377,43 @@ class KeyframeGraph:
         swing = r @ dx @ prev_cov_tangent[:3, :3] @ dx.T @ r.T
         pred_cov = r @ prev_cov_tangent[3:, 3:] @ r.T + swing + motion_var
         predicted = pose_prev.compose(delta)
+        gate: FloatArray | None = pred_cov
+        if reanchor and self._gnss_gated(j, predicted, pred_cov):
+            out = KeyframeFactors()
+            self._motion(out, j, k, prev, loose=True)
+            gate = None
         out.values.insert(X(k), self.absolute_pose(j, predicted))
-        self._absolute(out, j, predicted, pred_cov if gate else None)
+        self._absolute(out, j, predicted, gate)
         out.predicted_position_cov = pred_cov
         return out
 
+    def _unmodelled_sigmas(self, j: int) -> FloatArray:
+        """Pose3 tangent sigmas of the motion no sensor measured from j-1 to j."""
+        dt = (self.kt[j] - self.kt[j - 1]) / 1e9
+        turn, move = self.cfg.unmodelled_turn_radps * dt, self.cfg.unmodelled_speed_mps * dt
+        return np.maximum(np.array([turn] * 3 + [move] * 3), 1e-3)
+
     def _motion(
-        self, out: KeyframeFactors, j: int, k: int, prev: gtsam.Values
+        self, out: KeyframeFactors, j: int, k: int, prev: gtsam.Values, loose: bool = False
     ) -> tuple[gtsam.Pose3, FloatArray]:
-        """Adds the motion factor(s); returns the predicted delta and its translation
-        variance in world axes (for the GNSS gate)."""
+        """Adds the motion factor(s), `loose` to no tighter than the unmodelled bounds;
+        returns the predicted delta and its translation variance in world axes (for the
+        GNSS gate)."""
         r_prev = prev.atPose3(X(k - 1)).rotation().matrix()
+        floor = self._unmodelled_sigmas(j) if loose else 0.0
         if self.has_odometry:
             delta = gtsam.Pose3(gtsam.Rot3(self.odom_rot[j - 1]), self.odom_trans[j - 1])
-            sigmas = self.odom_sigma[j - 1]
+            sigmas = np.maximum(self.odom_sigma[j - 1], floor)
             out.graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), delta, diagonal(sigmas)))
         else:
-            dt = (self.kt[j] - self.kt[j - 1]) / 1e9
             delta = gtsam.Pose3()
-            turn, move = self.cfg.unmodelled_turn_radps * dt, self.cfg.unmodelled_speed_mps * dt
-            sigmas = np.maximum(np.array([turn] * 3 + [move] * 3), 1e-3)
+            sigmas = self._unmodelled_sigmas(j)
             if self.imu_params is None:
                 out.graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), delta, diagonal(sigmas)))
         if self.vo_ok.size and self.vo_ok[j - 1]:
             vo = gtsam.Pose3(gtsam.Rot3(self.vo_rot[j - 1]), self.vo_trans[j - 1])
-            out.graph.add(
-                gtsam.BetweenFactorPose3(X(k - 1), X(k), vo, diagonal(self.vo_sigma[j - 1]))
-            )
+            vo_sigmas = np.maximum(self.vo_sigma[j - 1], floor)
+            out.graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), vo, diagonal(vo_sigmas)))
             if not self.has_odometry:
                 delta, sigmas = vo, self.vo_sigma[j - 1]
         if self.imu_params is not None:
@@ -490,19 +535,28 @@ class KeyframeGraph:
             pos = s.gnss.enu_m[g] - rot.matrix() @ self.gnss_lever_m
         return gtsam.Pose3(rot, pos)
 
+    def _gnss_gated(self, j: int, predicted: gtsam.Pose3, pred_cov: FloatArray) -> bool:
+        """Whether keyframe j has a fix and the gate rejects it: farther from the
+        predicted antenna than the chi-square 99.9 % bound of the fix's and the
+        prediction's covariance."""
+        g = int(self.gnss_at[j])
+        if g < 0:
+            return False
+        sig = self.gnss_sigma[g]
+        antenna = np.asarray(predicted.transformFrom(self.gnss_lever_m), dtype=np.float64)
+        residual = self.s.gnss.enu_m[g] - antenna
+        return bool(mahalanobis2(residual, np.diag(sig**2) + pred_cov) > CHI2_999[3])
+
     def _absolute(
         self, out: KeyframeFactors, j: int, predicted: gtsam.Pose3, pred_cov: FloatArray | None
     ) -> None:
+        """Adds the absolute factors; the fix through the gate unless `pred_cov` is None."""
         s, cfg = self.s, self.cfg
         k = self.k0 + j
         g = int(self.gnss_at[j])
         if g >= 0:
             sig = self.gnss_sigma[g]
-            antenna = np.asarray(predicted.transformFrom(self.gnss_lever_m), dtype=np.float64)
-            gated = pred_cov is not None and (
-                mahalanobis2(s.gnss.enu_m[g] - antenna, np.diag(sig**2) + pred_cov) > CHI2_999[3]
-            )
-            if gated:
+            if pred_cov is not None and self._gnss_gated(j, predicted, pred_cov):
                 out.gnss_rejected += 1
             else:
                 model = huber(diagonal(sig), cfg.huber_k)

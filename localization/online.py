@@ -38,7 +38,15 @@ from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import GnssFix, GnssHeading, ImuSample, Odometry, Tilt
 from sunsync.localization.batch import candidates, extract
 from sunsync.localization.fusion import FusedTrajectory, FusionConfig
-from sunsync.localization.graph import B, KeyframeGraph, V, X, pose_covariance_world, quat_wxyz
+from sunsync.localization.graph import (
+    B,
+    GnssLockout,
+    KeyframeGraph,
+    V,
+    X,
+    pose_covariance_world,
+    quat_wxyz,
+)
 from sunsync.localization.keyframes import NO_ANCHOR_NS, keyframes_after
 from sunsync.localization.sensor_set import Extrinsic, SensorSet
 from sunsync.localization.streams import (
@@ -117,7 +125,7 @@ class OnlineFuser:
         self.latest_ns = -(2**62)
         self.gnss_rejected = 0
         self._latest: OnlineEstimate | None = None
-        self._fix_ns: int | None = None  # the last keyframe with an accepted fix
+        self._lockout = GnssLockout(config.gnss_lockout_fixes)
         self._anchored_ns = NO_ANCHOR_NS  # the last keyframe with a fix near it
         self._gnss_enu = np.zeros((0, 3))  # ENU of the buffered fixes converted so far
         self._frame: EnuFrame | None = None
@@ -179,13 +187,10 @@ class OnlineFuser:
                 self._anchored_ns = int(cand[chosen][anchored[chosen]][-1])
             run = np.concatenate([[last], cand[chosen]]).astype(np.int64)
             builder = KeyframeGraph(streams, self.cfg, run, len(self.key_t_ns) - 1)
-            reset_ns = round(self.cfg.gnss_gate_reset_s * 1e9)
             for j in range(1, len(run)):
-                gate = self._fix_ns is None or run[j] - self._fix_ns < reset_ns
-                f = builder.next(j, self.estimate, self.last_cov, gate)
+                f = builder.next(j, self.estimate, self.last_cov, self._lockout.reanchor)
+                self._lockout.saw(f)
                 self.gnss_rejected += f.gnss_rejected
-                if f.gnss_sigma_m is not None:
-                    self._fix_ns = int(run[j])
                 self._commit(f.graph, f.values, int(run[j]))
         self._trim()
         return self.latest()

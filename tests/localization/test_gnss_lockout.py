@@ -1,7 +1,9 @@
-"""The online fuser after a dGPS drop-out that ends while the rover stands: the pose
-drifted beyond what its covariance allows, and the gate must not shut the returning
-fixes out for good (without the reset the pose stays 27 cm off here; issue 8's 24-hour
-physics run stood 40 h with its pose up to 1.1 m off, likely so)."""
+"""The online fuser when its dead reckoning goes wrong beyond its covariance, and the
+GNSS gate would otherwise shut good fixes out (`graph.GnssLockout`):
+- a dGPS drop-out ends while the rover stands, the pose having drifted in it;
+- the rover stands wedged while its wheels turn, as in issue 8's 24-hour physics run
+  at 12.0 h (wheel odometry read up to 0.08 m/s for 2 minutes; the live pose drifted
+  1.5 m from fixes of 3 cm)."""
 
 import numpy as np
 from sunsync.datasets.geodesy import EnuFrame
@@ -57,6 +59,39 @@ def test_fixes_after_a_drop_out_pull_a_parked_pose_back() -> None:
             errors[t_s] = float(got[1][0, 3]) - true_m
     # the drop-out left the pose ~27 cm long (3 % of 9 m)
     assert errors[drive_s + 1.0] > 0.2
-    # within two heartbeats of standing, fixes at 2 cm have pulled it back (to 5 cm:
-    # one Huber-weighted fix per heartbeat keyframe)
+    # within two heartbeats of standing, the second fix the gate rejects has re-anchored
+    # the pose on the fixes, 2 cm
     assert abs(errors[end_s - 0.1]) < 0.05
+
+
+WEDGED_READ_MPS = 0.08  # what the spinning wheels read while the rover stands
+
+
+def test_a_wedged_rover_whose_wheels_turn_keeps_to_its_fixes() -> None:
+    site = load_scenario("devon-2001").site
+    frame = EnuFrame(site.body, site.latitude_deg, site.longitude_deg, site.elevation_m)
+    pose = FusedPose(frame, {"gnss": Extrinsic((0.0, 0.0, 0.0))})
+    drive_s, wedged_s = 60.0, 60.0
+    true_m = odo_m = 0.0
+    errors: dict[float, float] = {}
+    for i in range(round((drive_s + wedged_s) * 10)):
+        t_s = i / 10
+        t_ns = T0 + i * STEP_NS
+        wedged = t_s >= drive_s
+        true_m += 0.0 if wedged else SPEED_MPS * 0.1
+        read = WEDGED_READ_MPS if wedged else SPEED_MPS
+        odo_m += read * 0.1
+        pose.add(_odometry(t_ns, odo_m, read))
+        if i % 10 == 0:
+            pose.add(_fix(frame, t_ns, true_m))
+        got = pose.current()
+        if got is not None:
+            errors[t_s] = float(got[1][0, 3]) - true_m
+    wedged_errors = np.abs([e for t, e in errors.items() if t >= drive_s])
+    # the odometry alone would be 4.8 m out by the end; the gate rejects the first fix
+    # or two that disagree, then the lockout re-anchors the pose on the next: it keeps
+    # within about three fix periods of false motion (0.24 m) of the fixes, 2 cm
+    # (before the lockout, the gate's 10 s reset took one Huber-weighted fix at a time
+    # and the pose ran 4.6 m out here)
+    assert wedged_errors.max() < 3 * WEDGED_READ_MPS + 4 * SIGMA_M
+    assert np.sqrt(np.mean(wedged_errors**2)) < 0.15
