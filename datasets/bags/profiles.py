@@ -2,8 +2,14 @@
 stay usable (ARCHITECTURE.md, "Recording profiles").
 
 A profile gives each topic a `TopicRate`: a rate while driving and a rate while
-parked. None keeps every message, 0 keeps none, r > 0 decimates: a message is
-kept when its stamp is at least 1 / r after the last kept one of that topic.
+parked. None keeps every message, 0 keeps none, r > 0 decimates: the clock is cut
+into windows of 1 / r (stamp // period), and the first message of a topic in each
+window is kept. So streams sampled on whole periods keep the same stamps: parked, the
+1 Hz of 5 Hz odometry falls on the whole seconds of the 1 Hz dGPS fixes, and a batch
+fusion of the bag anchors its parked keyframes to them. (The rule before, a message at
+least 1 / r after the last kept one, kept the phase the rover stopped at: issue 8's
+24-hour physics bag had its parked odometry 0.2 s off every fix, beyond the fusion's
+50 ms association.)
 Topics a profile does not list get its `default` (every message while driving,
 at most 1 Hz parked).
 
@@ -54,21 +60,22 @@ class RecordingProfile:
 
 
 def period_ns(rate_hz: float) -> int:
-    """Minimum spacing of kept messages at `rate_hz` > 0, in ns."""
+    """The window of one kept message at `rate_hz` > 0, in ns."""
     return round(_NS_PER_S / rate_hz)
 
 
 def keep(rate_hz: float | None, t_ns: int, last_kept_ns: int | None) -> bool:
     """Whether a message stamped `t_ns` is kept at `rate_hz`, given the stamp of
-    the last kept message of its topic (None if none yet)."""
+    the last kept message of its topic (None if none yet): the first in its window."""
     if rate_hz is None:
         return True
     if rate_hz <= 0.0:
         return False
-    return last_kept_ns is None or t_ns - last_kept_ns >= period_ns(rate_hz)
+    period = period_ns(rate_hz)
+    return last_kept_ns is None or t_ns // period > last_kept_ns // period
 
 
-_DROP_ALL_NS: Final = -1  # a topic's minimum spacing when it keeps none (None: keeps all)
+_DROP_ALL_NS: Final = -1  # a topic's window when it keeps none (None: keeps all)
 
 
 def _spacing_ns(rate_hz: float | None) -> int | None:
@@ -79,7 +86,7 @@ def _spacing_ns(rate_hz: float | None) -> int | None:
 
 class Decimator:
     """Applies a profile message by message (as `keep` does); remembers the last kept
-    stamp per topic. Each topic's spacings (driving, parked) are worked out once: a
+    stamp per topic. Each topic's windows (driving, parked) are worked out once: a
     mission asks about a million times."""
 
     def __init__(self, profile: RecordingProfile) -> None:
@@ -98,7 +105,7 @@ class Decimator:
             return False
         if spacing is not None:
             last = self._last_kept_ns.get(topic)
-            if last is not None and t_ns - last < spacing:
+            if last is not None and t_ns // spacing <= last // spacing:
                 return False
         self._last_kept_ns[topic] = t_ns
         return True

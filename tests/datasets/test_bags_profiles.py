@@ -35,23 +35,20 @@ def _kept(profile: RecordingProfile, topic: str, stamps: list[int], *, driving: 
 
 
 def _kept_slow(rate_hz: float, stamps: list[int]) -> int:
-    """The rule written out: keep when t - last_kept >= 1 / rate (float seconds)."""
-    last = None
-    n = 0
-    for t in stamps:
-        if last is None or (t - last) / NS >= 1.0 / rate_hz - 1e-12:
-            last = t
-            n += 1
-    return n
+    """The rule written out: the first message of each window [k P, (k + 1) P) of the
+    clock is kept, P = 1 / rate in whole ns."""
+    period = round(NS / rate_hz)
+    windows = {t // period for t in stamps}
+    return len(windows)
 
 
 def test_100_hz_for_10_s_at_10_hz_keeps_100() -> None:
     profile = RecordingProfile("test", {"/imu/data": TopicRate(10.0, 1.0)})
     stamps = _stamps(100.0, 10.0)
     assert abs(_kept(profile, "/imu/data", stamps, driving=True) - 100) <= 1
-    # With +-1 ms jitter a message just under 1/rate after the last kept one is
-    # skipped and the next (10 ms later) kept, so the kept period is 0.10..0.11 s:
-    # between 10 / 0.11 ~ 91 and 101 messages, never more than the rate allows.
+    # With +-1 ms jitter the message due on a window's edge falls in it or in the one
+    # before, so the kept messages are 0.09..0.11 s apart, one per window: between
+    # 10 / 0.11 ~ 91 and 101 messages, never more than the rate allows.
     jittered = _stamps(100.0, 10.0, np.random.default_rng(5))
     assert 90 <= _kept(profile, "/imu/data", jittered, driving=True) <= 101
 
@@ -94,6 +91,20 @@ def test_none_keeps_all_and_zero_keeps_none() -> None:
     assert keep(1.0, 5, None)  # the first message of a topic
     assert not keep(1.0, T0 + NS - 1, T0)
     assert keep(1.0, T0 + NS, T0)
+    assert keep(1.0, T0 + NS, T0 + NS - 1)  # a new window, however soon
+
+
+def test_parked_odometry_keeps_the_fixes_whole_seconds() -> None:
+    """Stopped at 0.2 s past a second, the 5 Hz odometry and the 1 Hz fixes must keep
+    the same stamps, or a batch fusion of the bag never anchors a parked keyframe."""
+    mission = PROFILES["mission"]
+    d = Decimator(mission)
+    odometry = [T0 + k * NS // 5 for k in range(51)]  # 10 s at 5 Hz
+    fixes = [T0 + k * NS for k in range(11)]
+    for t in odometry[:7]:  # driving until T0 + 1.2 s
+        d.keep("/wheel_odom", t, driving=True)
+    kept = [t for t in odometry[7:] if d.keep("/wheel_odom", t, driving=False)]
+    assert kept == fixes[2:]
 
 
 def test_parked_and_driving_rates_apply() -> None:
