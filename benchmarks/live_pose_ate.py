@@ -8,9 +8,10 @@ column is the old code, the replayed one the new.
     .venv/bin/python benchmarks/live_pose_ate.py BAG [--scenario devon-2001] [--json]
 
 BAG is a physics mission's bag (`sunsync mission run --fidelity physics`). The replay
-sees what the bag kept: the `mission` profile records parked odometry at 1 Hz, the run's
-fuser had it at 5 Hz, so a parked replayed pose can differ from the run's. Over an 18 h
-bag it takes about 10 minutes.
+sees what the bag kept: the `mission` profile records the IMU at 10 Hz (the run's fuser
+had 50 Hz) and parked odometry at 1 Hz (5 Hz). Bags recorded before c86cd43 keep parked
+odometry off the fixes' whole seconds, so that no parked replayed keyframe is anchored.
+Over an 18 h bag it takes about 15 minutes.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-FUSED = ("/wheel_odom", "/gnss/fix", "/gnss/heading", "/tilt")
+FUSED = ("/wheel_odom", "/imu/data", "/gnss/fix", "/gnss/heading", "/tilt")
 TRUTH, RECORDED = "/ground_truth/odometry", "/localization/odometry"
 OFF_M = 0.3  # a pose this far off counts as an excursion (3x issue 8's 10 cm ATE target)
 HOUR_NS = 3_600_000_000_000

@@ -1,6 +1,17 @@
 """The pose the closed loop navigates by: the GTSAM fixed-lag fuser's latest keyframe
-(`localization.online.OnlineFuser` over LIVE_LAG_S: wheel odometry, dGPS fixes, dual-antenna heading
-and tilt), carried forward to the present by the wheel odometry since that keyframe.
+(`localization.online.OnlineFuser` over LIVE_LAG_S: wheel odometry with the gyro's
+rates, dGPS fixes, dual-antenna heading and tilt), carried forward to the present by the
+wheel odometry since that keyframe.
+
+The motion between keyframes is the wheels' speed turned by the gyro (LIVE_IMU_USE), its
+bias taken out as measured while the rover stands (`gyro_bias.GyroBias`). Replayed over
+session 13's 24-hour physics bag (`benchmarks/live_pose_ate.py`): with the wheels' own
+heading a 72 s dGPS drop-out (which takes the dual-antenna heading too) left the pose
+1.16 m off; with the gyro the hour's ATE went from 9.7 to 4.4 cm, the whole bag's from
+6.0 to 4.9 cm, and the poses more than 0.3 m off from 108 to 25. The gyro only: IMU
+preintegration (the accelerometer too, its bias in the graph) jumped by up to 1.25 m
+every 120 s in the same replay, as gtsam's fixed-lag smoother marginalized the IMU chain
+(borglab/gtsam #1638).
 
 Table 3, step 1 reads the robot's pose "from the state estimator"; a keyframe is
 decided only once records a little newer than it have arrived, so the latest one
@@ -20,12 +31,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 from sunsync.datasets.geodesy import EnuFrame
-from sunsync.datasets.records import GnssFix, GnssHeading, Odometry, Tilt
+from sunsync.datasets.records import GnssFix, GnssHeading, ImuSample, Odometry, Tilt
+from sunsync.localization.gyro_bias import GyroBias
 from sunsync.localization.online import OnlineEstimate, OnlineFuser
 from sunsync.localization.sensor_set import Extrinsic
 
@@ -34,6 +47,11 @@ FloatArray = NDArray[np.float64]
 # a navigation cycle costs the same late in a mission as early (`OnlineFuser`; assumed:
 # two of the parked keyframe heartbeats, 60 s, and 240 keyframes while driving)
 LIVE_LAG_S = 120.0
+# The IMU's share of the live pose: its rates turn the odometry (the module docstring)
+LIVE_IMU_USE = frozenset({"angular_velocity"})
+# Wheel odometry slower than this in speed and turn rate counts as standing still, for
+# the gyro's bias: encoders that moved less than a millimetre a second
+STANDING_MPS, STANDING_RADPS = 1e-3, 1e-3
 
 
 def planar_delta(from_xy_yaw: FloatArray, to_xy_yaw: FloatArray) -> tuple[float, float, float]:
@@ -70,19 +88,26 @@ class FusedPose:
         extrinsics: Mapping[str, Extrinsic] | None = None,
         lag_s: float | None = LIVE_LAG_S,
     ) -> None:
-        self.fuser = OnlineFuser(enu_frame=frame, extrinsics=extrinsics, lag_s=lag_s)
+        self.fuser = OnlineFuser(
+            enu_frame=frame, extrinsics=extrinsics, lag_s=lag_s, imu_use=LIVE_IMU_USE
+        )
+        self.gyro_bias = GyroBias()
         self._odom_t_ns: list[int] = []
         self._odom_xy_yaw: list[tuple[float, float, float]] = []
+        self._standing = False
         self._first_fix_ns: int | None = None
 
     def add(self, record: object) -> None:
         """One sensor record; the types the fuser does not use are ignored, and fixes
-        without a solution (status < 0, NaN) are left out."""
+        without a solution (status < 0, NaN) are left out. IMU samples reach the fuser
+        with the gyro's bias removed."""
         if isinstance(record, GnssFix):
             if record.status < 0 or not math.isfinite(record.latitude_deg):
                 return
             if self._first_fix_ns is None:
                 self._first_fix_ns = record.t_ns
+        if isinstance(record, ImuSample):
+            record = self._unbiased(record)
         if self._first_fix_ns is None or record.t_ns < self._first_fix_ns:  # type: ignore[attr-defined]
             if isinstance(record, Odometry):
                 self._remember(record)
@@ -90,14 +115,24 @@ class FusedPose:
         if isinstance(record, Odometry):
             self._remember(record)
             self.fuser.add(record)
-        elif isinstance(record, (GnssFix, GnssHeading, Tilt)):
+        elif isinstance(record, (GnssFix, GnssHeading, Tilt, ImuSample)):
             self.fuser.add(record)
+
+    def _unbiased(self, imu: ImuSample) -> ImuSample:
+        if self._standing:
+            self.gyro_bias.at_rest(imu.angular_velocity_radps)
+        w = np.asarray(imu.angular_velocity_radps) - self.gyro_bias.bias_radps
+        return replace(imu, angular_velocity_radps=(float(w[0]), float(w[1]), float(w[2])))
 
     def _remember(self, odom: Odometry) -> None:
         qw, _, _, qz = odom.quat_wxyz
         yaw = 2.0 * math.atan2(qz, qw)  # WheelOdometry's planar quaternion
         self._odom_t_ns.append(odom.t_ns)
         self._odom_xy_yaw.append((odom.position_m[0], odom.position_m[1], yaw))
+        self._standing = (
+            math.hypot(*odom.linear_velocity_mps) < STANDING_MPS
+            and math.hypot(*odom.angular_velocity_radps) < STANDING_RADPS
+        )
 
     def current(self) -> tuple[int, FloatArray] | None:
         """(stamp, T_map_base) now: the fused keyframe advanced by odometry; None before
