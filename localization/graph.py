@@ -271,7 +271,10 @@ class KeyframeGraph:
         k = self.k0
         yaw_free = self.has_abs_yaw or self.has_gnss  # GNSS positions fix ENU axes
         yaw0 = self.initial_yaw_from_gnss() if self.has_gnss and not self.has_abs_yaw else 0.0
-        pose = self.absolute_pose(0, gtsam.Pose3(gtsam.Rot3.Yaw(yaw0), self.start_position()))
+        antenna = self.start_position()
+        rot = self.absolute_pose(0, gtsam.Pose3(gtsam.Rot3.Yaw(yaw0), antenna)).rotation()
+        base = antenna - rot.matrix() @ self.gnss_lever_m
+        pose = self.absolute_pose(0, gtsam.Pose3(rot, base))
         out.values.insert(X(k), pose)
         pos_sigma = 10.0 if self.has_gnss else 1e-3
         yaw_sigma = 3.0 if yaw_free else 1e-3
@@ -293,9 +296,11 @@ class KeyframeGraph:
         return out
 
     def start_position(self) -> FloatArray:
-        """The first keyframe's position guess: the world origin without GNSS; with GNSS,
-        the track interpolated at its stamp (its nearer end outside it), so that a first
-        keyframe without a fix of its own still starts where the fixes are. The ENU
+        """The first keyframe's antenna position guess: the world origin without GNSS;
+        with GNSS, the track interpolated at its stamp (its nearer end outside it), so
+        that a first keyframe without a fix of its own still starts where the fixes are
+        (`first` takes the antenna's lever arm off: left on, the first live pose of
+        session 13's physics bag replayed sat 1.63 m high, the antenna's height). The ENU
         origin may lie kilometres away (a map origin from the topic map): a guess and a
         weak prior there sat hundreds of sigma from the fixes and bent the track."""
         g = self.s.gnss
