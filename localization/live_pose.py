@@ -52,6 +52,9 @@ LIVE_IMU_USE = frozenset({"angular_velocity"})
 # Wheel odometry slower than this in speed and turn rate counts as standing still, for
 # the gyro's bias: encoders that moved less than a millimetre a second
 STANDING_MPS, STANDING_RADPS = 1e-3, 1e-3
+# IMU samples kept while no odometry covers them: 10 s at 50 Hz (without odometry the
+# fuser has no keyframe to put them in)
+PENDING_IMU_MAX = 500
 
 
 def planar_delta(from_xy_yaw: FloatArray, to_xy_yaw: FloatArray) -> tuple[float, float, float]:
@@ -94,45 +97,54 @@ class FusedPose:
         self.gyro_bias = GyroBias()
         self._odom_t_ns: list[int] = []
         self._odom_xy_yaw: list[tuple[float, float, float]] = []
-        self._standing = False
+        self._imu_pending: list[ImuSample] = []
         self._first_fix_ns: int | None = None
 
     def add(self, record: object) -> None:
         """One sensor record; the types the fuser does not use are ignored, and fixes
-        without a solution (status < 0, NaN) are left out. IMU samples reach the fuser
-        with the gyro's bias removed."""
+        without a solution (status < 0, NaN) are left out. An IMU sample waits for the
+        odometry record whose interval holds its stamp (records may come grouped by
+        sensor), which says whether the rover stood then; it reaches the fuser with the
+        gyro's bias removed, before that odometry."""
+        if isinstance(record, ImuSample):
+            self._imu_pending.append(record)
+            del self._imu_pending[:-PENDING_IMU_MAX]
+            return
         if isinstance(record, GnssFix):
             if record.status < 0 or not math.isfinite(record.latitude_deg):
                 return
             if self._first_fix_ns is None:
                 self._first_fix_ns = record.t_ns
-        if isinstance(record, ImuSample):
-            record = self._unbiased(record)
-        if self._first_fix_ns is None or record.t_ns < self._first_fix_ns:  # type: ignore[attr-defined]
-            if isinstance(record, Odometry):
-                self._remember(record)
-            return
         if isinstance(record, Odometry):
+            self._release_imu(record)
             self._remember(record)
-            self.fuser.add(record)
-        elif isinstance(record, (GnssFix, GnssHeading, Tilt, ImuSample)):
+        if self._first_fix_ns is None or record.t_ns < self._first_fix_ns:  # type: ignore[attr-defined]
+            return
+        if isinstance(record, (Odometry, GnssFix, GnssHeading, Tilt)):
             self.fuser.add(record)
 
-    def _unbiased(self, imu: ImuSample) -> ImuSample:
-        if self._standing:
-            self.gyro_bias.at_rest(imu.angular_velocity_radps)
-        w = np.asarray(imu.angular_velocity_radps) - self.gyro_bias.bias_radps
-        return replace(imu, angular_velocity_radps=(float(w[0]), float(w[1]), float(w[2])))
+    def _release_imu(self, odom: Odometry) -> None:
+        """The IMU samples up to `odom`'s stamp, to the gyro's bias (if the wheels stood
+        over the interval `odom` measures) and then to the fuser."""
+        standing = (
+            math.hypot(*odom.linear_velocity_mps) < STANDING_MPS
+            and math.hypot(*odom.angular_velocity_radps) < STANDING_RADPS
+        )
+        pending = sorted(self._imu_pending, key=lambda r: r.t_ns)
+        n = int(np.searchsorted([r.t_ns for r in pending], odom.t_ns, side="right"))
+        for imu in pending[:n]:
+            if standing:
+                self.gyro_bias.at_rest(imu.angular_velocity_radps)
+            if self._first_fix_ns is not None and imu.t_ns >= self._first_fix_ns:
+                w = np.asarray(imu.angular_velocity_radps) - self.gyro_bias.bias_radps
+                self.fuser.add(replace(imu, angular_velocity_radps=(w[0], w[1], w[2])))
+        self._imu_pending = pending[n:]
 
     def _remember(self, odom: Odometry) -> None:
         qw, _, _, qz = odom.quat_wxyz
         yaw = 2.0 * math.atan2(qz, qw)  # WheelOdometry's planar quaternion
         self._odom_t_ns.append(odom.t_ns)
         self._odom_xy_yaw.append((odom.position_m[0], odom.position_m[1], yaw))
-        self._standing = (
-            math.hypot(*odom.linear_velocity_mps) < STANDING_MPS
-            and math.hypot(*odom.angular_velocity_radps) < STANDING_RADPS
-        )
 
     def current(self) -> tuple[int, FloatArray] | None:
         """(stamp, T_map_base) now: the fused keyframe advanced by odometry; None before
