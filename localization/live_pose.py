@@ -52,9 +52,10 @@ LIVE_IMU_USE = frozenset({"angular_velocity"})
 # Wheel odometry slower than this in speed and turn rate counts as standing still, for
 # the gyro's bias: encoders that moved less than a millimetre a second
 STANDING_MPS, STANDING_RADPS = 1e-3, 1e-3
-# IMU samples kept while no odometry covers them: 10 s at 50 Hz (without odometry the
-# fuser has no keyframe to put them in)
-PENDING_IMU_MAX = 500
+# IMU samples kept while no odometry covers them: 2 minutes at 50 Hz, more than a
+# parked step's (60 s, whose samples come before its joint states); without odometry
+# the fuser has no keyframe to put them in
+PENDING_IMU_MAX = 6000
 
 
 def planar_delta(from_xy_yaw: FloatArray, to_xy_yaw: FloatArray) -> tuple[float, float, float]:

@@ -3,6 +3,7 @@
 takes the dual-antenna heading too, the wheels' heading error must not bend the track."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from sunsync.datasets.geodesy import EnuFrame
@@ -120,3 +121,28 @@ def test_the_bias_is_the_mean_of_the_standing_readings() -> None:
     # the mean of 3000 readings of 0.1 deg/s noise: 0.0018 deg/s 1-sigma; 5 sigma
     np.testing.assert_allclose(bias.bias_radps, readings.mean(axis=0), atol=1e-12)
     np.testing.assert_allclose(bias.bias_radps, GYRO_BIAS_RADPS, atol=math.radians(0.01))
+
+
+def test_imu_grouped_before_its_odometry_is_sorted_by_stamp() -> None:
+    """The closed loop publishes a chunk's records grouped by sensor: a parked minute's
+    3000 IMU samples before its joint states, and a drive's first second likewise. Only
+    the standing samples may reach the bias; the turning ones (0.2 rad/s, 50 of them)
+    would move it by 0.19 deg/s."""
+    rng = np.random.default_rng(7)
+    pose = FusedPose(_frame(), {"gnss": Extrinsic((0.0, 0.0, 0.0))})
+    imu_step, odom_step = 1_000_000_000 // IMU_HZ, 1_000_000_000 // ODOM_HZ
+    standing = [_imu(T0 + i * imu_step, rng) for i in range(60 * IMU_HZ)]
+    for rec in standing:
+        pose.add(rec)
+    for k in range(60 * ODOM_HZ + 1):
+        pose.add(_odometry(T0 + k * odom_step, (0.0, 0.0), 0.0, 0.0, 0.0))
+    t1 = T0 + 60 * 1_000_000_000
+    for i in range(1, IMU_HZ + 1):  # the drive's first second, turning
+        imu = _imu(t1 + i * imu_step, rng)
+        w = imu.angular_velocity_radps
+        pose.add(replace(imu, angular_velocity_radps=(w[0], w[1], w[2] + 0.2)))
+    for k in range(1, ODOM_HZ + 1):
+        pose.add(_odometry(t1 + k * odom_step, (0.06 * k, 0.0), 0.04 * k, SPEED_MPS, 0.2))
+    mean = np.mean([r.angular_velocity_radps for r in standing], axis=0)
+    # the standing samples' mean, to rounding: none of the turning ones
+    np.testing.assert_allclose(pose.gyro_bias.bias_radps, mean, atol=1e-12)
