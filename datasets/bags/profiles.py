@@ -78,7 +78,7 @@ def keep(rate_hz: float | None, t_ns: int, last_kept_ns: int | None) -> bool:
 _DROP_ALL_NS: Final = -1  # a topic's window when it keeps none (None: keeps all)
 
 
-def _spacing_ns(rate_hz: float | None) -> int | None:
+def _window_ns(rate_hz: float | None) -> int | None:
     if rate_hz is None:
         return None
     return _DROP_ALL_NS if rate_hz <= 0.0 else period_ns(rate_hz)
@@ -92,20 +92,20 @@ class Decimator:
     def __init__(self, profile: RecordingProfile) -> None:
         self.profile = profile
         self._last_kept_ns: dict[str, int] = {}
-        self._spacings_ns: dict[str, tuple[int | None, int | None]] = {}
+        self._windows_ns: dict[str, tuple[int | None, int | None]] = {}
 
     def keep(self, topic: str, t_ns: int, *, driving: bool) -> bool:
-        spacings = self._spacings_ns.get(topic)
-        if spacings is None:
+        windows = self._windows_ns.get(topic)
+        if windows is None:
             rate = self.profile.rate_for(topic)
-            spacings = (_spacing_ns(rate.driving_hz), _spacing_ns(rate.parked_hz))
-            self._spacings_ns[topic] = spacings
-        spacing = spacings[0] if driving else spacings[1]
-        if spacing == _DROP_ALL_NS:
+            windows = (_window_ns(rate.driving_hz), _window_ns(rate.parked_hz))
+            self._windows_ns[topic] = windows
+        window = windows[0] if driving else windows[1]
+        if window == _DROP_ALL_NS:
             return False
-        if spacing is not None:
+        if window is not None:
             last = self._last_kept_ns.get(topic)
-            if last is not None and t_ns // spacing <= last // spacing:
+            if last is not None and t_ns // window <= last // window:
                 return False
         self._last_kept_ns[topic] = t_ns
         return True
