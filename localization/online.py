@@ -104,6 +104,10 @@ class OnlineFuser:
             enu_frame=enu_frame,
         )
         params = gtsam.ISAM2Params()
+        # QR, not Cholesky: Cholesky squares the condition number, and a parked step's
+        # 2 mm odometry after a pose known to metres (a first keyframe with no fix of
+        # its own, or the end of a long drop-out) threw IndeterminantLinearSystem
+        params.setFactorization("QR")
         params.setRelinearizeThreshold(0.01)
         params.relinearizeSkip = 1
         # a keyframe's factors join it to the one before, at most a heartbeat earlier
