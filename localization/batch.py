@@ -19,6 +19,7 @@ from sunsync.datasets.errors import FusionError
 from sunsync.localization.fusion import FusedTrajectory, FusionConfig, lm_params
 from sunsync.localization.graph import GnssLockout, KeyframeGraph, X, pose_covariance_world
 from sunsync.localization.keyframes import select_keyframes_all
+from sunsync.localization.marginals import marginals_at
 from sunsync.localization.streams import Streams, nearest_within
 
 FloatArray = NDArray[np.float64]
@@ -153,7 +154,7 @@ def extract(
         q = np.asarray(covariance_t_ns, dtype=np.int64)
         wanted = np.unique(np.clip(np.searchsorted(kt, q), 0, n - 1)) if len(q) else q
     if len(wanted):
-        marginals = gtsam.Marginals(graph, result)
+        marginals = marginals_at(graph, result)
         for k in wanted:
             cov[k] = pose_covariance_world(rot[k], marginals.marginalCovariance(X(int(k))))
     sigma = np.sqrt(np.diagonal(cov[:, :3, :3], axis1=1, axis2=2))

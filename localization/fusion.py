@@ -29,6 +29,7 @@ from scipy.spatial.transform import Rotation
 from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import GnssFix, Odometry
 from sunsync.localization.keyframes import select_keyframes_all
+from sunsync.localization.marginals import marginals_at
 
 FloatArray = NDArray[np.float64]
 
@@ -334,7 +335,7 @@ def fuse_tracks(
         graph.add(gtsam.GPSFactor(int(nearest[i]), gtsam.Point3(*g_enu[i]), noise))
 
     result = gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(cfg)).optimize()
-    marginals = gtsam.Marginals(graph, result)
+    marginals = marginals_at(graph, result)
     pos = np.empty((len(keys), 3))
     rot = np.empty((len(keys), 3, 3))
     sigma = np.empty((len(keys), 3))
