@@ -31,7 +31,7 @@ from sunsync.datasets.errors import SensorConfigError
 from sunsync.datasets.geodesy import EnuFrame
 from sunsync.datasets.records import GnssFix, GnssHeading, ImuSample, JointStates
 from sunsync.datasets.scenarios import Scenario
-from sunsync.sim.sensors import JOINTS, encoder_ticks, gnss_fixes, tilt_records
+from sunsync.sim.sensors import GNSS_FRAME, JOINTS, encoder_ticks, gnss_fixes, tilt_records
 
 FloatArray = NDArray[np.float64]
 Records = list[tuple[str, object]]
@@ -301,7 +301,14 @@ class PhysicsSensors:
             out[k] = (
                 "/gnss/fix",
                 GnssFix(
-                    int(t[k]), "gnss", nan, nan, nan, (0.0,) * 9, COVARIANCE_TYPE_UNKNOWN, NO_FIX
+                    int(t[k]),
+                    GNSS_FRAME,
+                    nan,
+                    nan,
+                    nan,
+                    (0.0,) * 9,
+                    COVARIANCE_TYPE_UNKNOWN,
+                    NO_FIX,
                 ),
             )
         yaw, pitch, _ = rot.as_euler("ZYX").T

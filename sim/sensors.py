@@ -33,6 +33,7 @@ NOMINAL_BUS_V = 24.0  # section 2.4: two battery buses at a nominal 24 V
 EMPTY_BUS_V, FULL_BUS_V = 23.0, 25.6  # lead-acid gel rest voltage span (assumed)
 WHEELS = ("front_left_wheel", "front_right_wheel", "rear_left_wheel", "rear_right_wheel")
 JOINTS = (*WHEELS, "axle_yaw", "axle_roll")
+GNSS_FRAME = "gnss"  # the antenna; base_link -> gnss is in the physics bags' /tf_static
 ZERO_COV36 = (0.0,) * 36
 
 
@@ -102,7 +103,7 @@ def gnss_fixes(
     cov = (var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var)
     columns = (np.asarray(c).reshape(-1).tolist() for c in (t_ns, lat, lon, alt))
     return [
-        ("/gnss/fix", GnssFix(int(t), "gnss", a, o, h, cov))
+        ("/gnss/fix", GnssFix(int(t), GNSS_FRAME, a, o, h, cov))
         for t, a, o, h in zip(*columns, strict=True)
     ]
 

@@ -276,7 +276,8 @@ class ClosedLoop:
         # the estimated left-camera pose of each frame still rendering, oldest first
         self.frame_poses: collections.deque[FloatArray] = collections.deque()
         width_px, height_px = self.cfg.stereo_size_px
-        self.T_axle_left = T_mast_cameras(StereoRig(width_px=width_px, height_px=height_px))[0]
+        self.rig = StereoRig(width_px=width_px, height_px=height_px)
+        self.T_axle_left = T_mast_cameras(self.rig)[0]
         self.T_axle_laser = T_front_axle_laser(self.world.laser.pitch_down_rad)
         self.pipeline: StereoPipeline | None = None
         tp = self.cfg.traversability
@@ -361,7 +362,7 @@ class ClosedLoop:
         if self.legs == 0:  # the rocks once: converting ~30k rocks per tile load is slow
             self._write(
                 [
-                    ("/tf_static", static_transforms(w, t0)),
+                    ("/tf_static", static_transforms(w, t0, self.rig)),
                     ("/ground_truth/rocks", w.rock_records()),
                 ]
             )

@@ -42,6 +42,7 @@ from sunsync.datasets.rover import RoverGeometry, body_twist, robot_curvature_1p
 from sunsync.datasets.scenarios import Scenario, load_terrain
 from sunsync.localization.wheel_odometry import twist_covariances
 from sunsync.navigation.control import SteeringCommand, SteeringController
+from sunsync.sim.camera import StereoRig, camera_static_transforms
 from sunsync.sim.hyperion import LASER_MOUNT_M
 from sunsync.sim.physics_sensors import (
     PhysicsSensorConfig,
@@ -50,6 +51,7 @@ from sunsync.sim.physics_sensors import (
     truth_from_states,
 )
 from sunsync.sim.physics_world import PhysicsWorld, WorldState
+from sunsync.sim.sensors import GNSS_FRAME
 from sunsync.sim.stereo_worker import StereoWorker
 from sunsync.sim.tiles import TileSpec
 
@@ -147,11 +149,21 @@ def _quat_wxyz(R: Rotation) -> tuple[float, float, float, float]:
     return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
 
 
-def static_transforms(world: PhysicsWorld, t_ns: int) -> TfMessage:
-    """front_axle -> laser (the mast mount, pitched down)."""
+def static_transforms(world: PhysicsWorld, t_ns: int, rig: StereoRig | None = None) -> TfMessage:
+    """The rover's fixed frames, for /tf_static: front_axle -> laser (the mast mount,
+    pitched down), base_link -> gnss (the antenna, whose lever arm a bag's fusion needs)
+    and front_axle -> the stereo optical frames (`rig`'s; the default rig's if None:
+    the resolution does not move them)."""
     R = Rotation.from_euler("y", world.laser.pitch_down_rad)
+    level = (1.0, 0.0, 0.0, 0.0)
     return TfMessage(
-        (TransformStamped(t_ns, "front_axle", world.laser.frame_id, LASER_MOUNT_M, _quat_wxyz(R)),)
+        (
+            TransformStamped(
+                t_ns, "front_axle", world.laser.frame_id, LASER_MOUNT_M, _quat_wxyz(R)
+            ),
+            TransformStamped(t_ns, "base_link", GNSS_FRAME, GNSS_ANTENNA_M, level),
+            *camera_static_transforms(StereoRig() if rig is None else rig, t_ns),
+        )
     )
 
 

@@ -31,10 +31,12 @@ from sunsync.planning.plan import Plan
 from sunsync.planning.tempest import plan_tempest
 
 from sunsync import physics_mission
+from sunsync.bags_process import BagJob, process_bag
 from sunsync.closed_loop import ClosedLoop
 from sunsync.mission import Fidelity, run_mission
 from sunsync.plan_npz import write_plan_npz
 from sunsync.plan_run import planning_context, tempest_config
+from sunsync.topic_map import parse_topic_map
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from scenario_helpers import MISSION_SUMMARY_FIELDS
@@ -110,6 +112,25 @@ def test_bag_opens_with_the_contract_types(physics_slice) -> None:  # type: igno
             energy.append(record.charge_ah)
     assert set(seen) == set(CONTRACT), set(CONTRACT) - set(seen)
     assert np.ptp(energy) > 0.0  # bus A's charge changes over the leg
+
+
+def test_the_bag_fuses_with_the_physics_topic_map(physics_slice, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """`sunsync bags process` on the slice's bag with
+    examples/topics/sunsync_physics_mission.toml: the antenna's lever arm comes from the
+    bag's /tf_static, and the fused track meets the simulator's truth."""
+    _out, s = physics_slice
+    topics = Path(__file__).resolve().parents[2] / "examples" / "topics"
+    job = BagJob(
+        s["bag"],
+        str(tmp_path / "fused"),
+        parse_topic_map(topics / "sunsync_physics_mission.toml"),
+        {},
+    )
+    entry = process_bag(job)
+    assert entry["status"] == "ok", entry["reason"]
+    # 5 cm: the dGPS's 2-3 cm per axis, smoothed; a lost 1.6 m lever arm moves the base
+    # 2.8 cm per degree of tilt on these rocks (the kinematic world's map: 9 cm over a day)
+    assert entry["metrics"]["ape"]["rmse"] < 0.05
 
 
 def test_a_delay_parks_the_rover_without_physics(tmp_path: Path) -> None:

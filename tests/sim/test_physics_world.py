@@ -21,7 +21,8 @@ from sunsync.sim.hyperion import LASER_MOUNT_M
 from sunsync.sim.physics_world import PhysicsWorld
 from sunsync.sim.tiles import TileSpec, tile_ground
 
-from sunsync.sim_drive import DriveLeg, run_drive
+from sunsync.bag_sensors import static_extrinsic
+from sunsync.sim_drive import GNSS_ANTENNA_M, DriveLeg, run_drive
 
 
 @pytest.fixture(scope="module")
@@ -194,6 +195,19 @@ def test_bag_round_trip_and_determinism(tmp_path: Path) -> None:
     for (ta, sa, ra), (tb, sb, rb) in zip(a, b, strict=True):
         assert (ta, sa) == (tb, sb)
         assert ra == rb  # bit for bit: same seed, same world
+
+
+def test_the_bags_tf_static_places_the_antenna_and_the_cameras(tmp_path: Path) -> None:
+    """A bag's fusion (`sunsync bags process`) finds the dGPS antenna's lever arm in
+    /tf_static; without it every degree of tilt moved the fused base 2.8 cm."""
+    records = _drive_bag(tmp_path / "a")
+    static = [rec for topic, _, rec in records if topic == "/tf_static"]
+    fix = next(rec for topic, _, rec in records if topic == "/gnss/fix")
+    antenna = static_extrinsic("base_link", fix.frame_id, static)  # type: ignore[attr-defined]
+    assert antenna is not None
+    np.testing.assert_allclose(antenna.xyz_m, GNSS_ANTENNA_M, atol=1e-12)
+    children = {tf.child_frame_id for msg in static for tf in msg.transforms}  # type: ignore[attr-defined]
+    assert {"laser", "stereo_left_optical", "stereo_right_optical"} <= children
 
 
 def test_fast_rotation_helpers_match_scipy() -> None:
