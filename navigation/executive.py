@@ -214,7 +214,10 @@ class MissionExecutive:
         energy, once the rover is free to drive on a new plan: `may_replan` (its mode and
         faults other than goal_unreachable allow driving) and not held in place."""
         r, cfg = self.route, self.config
-        m, f = r.locate(position_xy_m, self.node)
+        # from the leg into the current node too: a node counts as reached up to
+        # arrive_m short of it, and from the node on, a later leg that retraces the
+        # approach lay nearer (session 15's 24 h run jumped 5.4 h ahead so)
+        m, f = r.locate(position_xy_m, max(self.node - 1, 0))
         if m + 1 < len(r.xy_m) and math.dist(position_xy_m, r.xy_m[m + 1]) < cfg.arrive_m:
             m, f = m + 1, 0.0
         self.node = max(self.node, m)

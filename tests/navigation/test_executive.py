@@ -182,3 +182,26 @@ def test_a_charge_manoeuvre_along_the_next_segment_is_still_the_charge() -> None
     assert st.schedule_slack_s == pytest.approx(500.0)
     moving = ex.update(1100 * NS, (100.0, 20.0), 330.0, True).status  # the plan has left
     assert moving.schedule_slack_s == pytest.approx(1080.0 - 1100.0)
+
+
+def test_a_node_counted_reached_short_of_it_keeps_progress_on_its_approach() -> None:
+    """The rover counts node 1 reached 2.5 m short of it (`arrive_m`); its next fix is
+    still on the approach, which a later leg of the route retraces. Progress must stay
+    on the approach, not jump to the later leg (session 15's 24 h run: 5 min after a
+    replan it was placed 5.4 h ahead, 208 Wh short of the charged battery planned
+    there, and replanned again, dropping two goals)."""
+    t = np.array([0, 100, 200, 240, 400, 440, 560]) * NS
+    xy = np.array(
+        [[0.0, 0.0], [25.0, 0.0], [50.0, 0.0], [50.0, 10.0], [10.0, 10.0], [10.0, 0.0], [40.0, 0.0]]
+    )
+    energy = np.array([300.0, 290.0, 280.0, 270.0, 500.0, 500.0, 500.0])
+    zeros = np.zeros(7)
+    plan = Plan(
+        "loop", t, xy, zeros, np.full(7, 0.25), energy, zeros, zeros, np.array([2, 6]), 100.0
+    )
+    ex = MissionExecutive(plan, None)
+    ex.update(90 * NS, (22.5, 0.0), 291.0, True)  # within arrive_m of node 1
+    status = ex.update(91 * NS, (22.75, 0.0), 291.0, True).status
+    # on the approach: the plan's own energy there (~291 Wh) and its time (~91 s)
+    assert abs(status.energy_margin_wh) < 5.0
+    assert abs(status.schedule_slack_s) < 20.0
