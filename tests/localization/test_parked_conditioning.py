@@ -1,5 +1,5 @@
 """A parked rover's 2 mm odometry steps after a keyframe whose position is known only
-to metres must not break the online fuser. Replaying session 13's 24-hour bag from
+to metres must not break the online fuser. Replaying session 14's 24-hour bag from
 inside a parked stretch, where the odometry was 0.2-0.6 s off the 1 Hz fixes (beyond
 `gnss_association_s`), left the first keyframe with its 10 m start prior alone; the
 next keyframe's parked odometry (2 mm) made iSAM2's Cholesky throw
