@@ -11,6 +11,9 @@ command to four wheel speeds, for a passive articulated front axle.
   added to the front wheel outside the arc and subtracted from the one inside. A
   positive (leftward) error speeds the right front wheel, which turns the axle
   left, whichever way the arc bends.
+- Backwards the chassis pushes the free axle away from its angle, as a trailer
+  jack-knifes ("the steering instability that must be controlled in order to drive
+  backwards", section 4.2). The proportional term then takes `reverse_gain_radps_per_rad`.
 
 The controller runs at CONTROL_RATE_HZ. It is robot software: it sees the
 measured axle angle, never the simulator.
@@ -36,6 +39,12 @@ CONTROL_RATE_HZ = 25.0
 # the front wheels differ by 3.3 cm/s at a 30 cm/s drive, so the Fig. 7 feed-forward
 # still dominates and the tyres are not made to skid.
 DEFAULT_GAIN_RADPS_PER_RAD = 0.5
+# The same term when reversing (assumed; the paper gives no value). Measured in the
+# physics world at 0.15 m/s backwards (`tests/sim/test_reverse_steering.py`): with
+# 0.5 a straight reverse begun at a 41 deg lock ended at 4.2 deg after 2.4 m, and a
+# 2.5 m-radius reverse arc traced a 4.3 m radius; with 2.0, under 3 deg and within
+# 0.25 m. Forward, 0.5 keeps Table 4's time constant.
+DEFAULT_REVERSE_GAIN_RADPS_PER_RAD = 2.0
 
 
 @dataclass(frozen=True)
@@ -50,6 +59,7 @@ class SteeringCommand:
 class SteeringController:
     geometry: RoverGeometry
     gain_radps_per_rad: float = DEFAULT_GAIN_RADPS_PER_RAD
+    reverse_gain_radps_per_rad: float = DEFAULT_REVERSE_GAIN_RADPS_PER_RAD
     rate_hz: float = CONTROL_RATE_HZ
 
     def desired_axle_angle_rad(self, arc_radius_m: float) -> float:
@@ -67,7 +77,10 @@ class SteeringController:
             wheel_speeds_radps(command.speed_mps, desired, actual_axle_rad, self.geometry),
             dtype=np.float64,
         )
-        delta = self.gain_radps_per_rad * (desired - actual_axle_rad)
+        gain = (
+            self.gain_radps_per_rad if command.speed_mps >= 0.0 else self.reverse_gain_radps_per_rad
+        )
+        delta = gain * (desired - actual_axle_rad)
         wheels[0] -= delta  # front left
         wheels[1] += delta  # front right
         return wheels

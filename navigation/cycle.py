@@ -42,7 +42,6 @@ from sunsync.navigation.arcs import (
     ArcSet,
     Footprint,
     LocalMap,
-    arc_costs,
     arc_costs_from,
     arc_poses,
     total_costs,
@@ -54,6 +53,9 @@ CYCLE_HZ = 1.5  # section 2.9.1
 LOOKAHEAD_M = 2.5  # an arc's continuation that must be free: one minimum radius (assumed)
 CONTINUATION_RADII_M = (2.5, 5.0, 10.0, 20.0)  # and straight (assumed: a coarse fan)
 SWITCH_COST = 2.0  # cost x m per 1/m of curvature change: 1.6 m of free terrain for +-2.5 m
+# reverse arcs, and straight (assumed: the tightest arc, which turns the heading most
+# per metre backed, and a gentler one)
+REVERSE_RADII_M = (2.5, 5.0)
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,15 @@ class Pose2D:
     x_m: float
     y_m: float
     yaw_rad: float
+
+
+@dataclass(frozen=True)
+class Reverse:
+    """Back up `length_m` along curvature `curvature_1pm` (base_link's path, + left;
+    commanded as speed -v and yaw rate -v x curvature)."""
+
+    curvature_1pm: float
+    length_m: float
 
 
 @dataclass(frozen=True)
@@ -229,48 +240,76 @@ def _best_continuation(
     return out
 
 
-def leaves_way_on(
+def best_reverse(
     local: LocalMap,
-    pose: Pose2D,
-    arcs: ArcSet,
-    footprint: Footprint,
-    lookahead_m: float = LOOKAHEAD_M,
-) -> NDArray[np.bool_]:
-    """Per arc from `pose`: free, and some continuation from its end free too."""
-    eff = local.effective_cost()
-    start = np.array([[pose.x_m, pose.y_m, pose.yaw_rad]])
-    cost, ends = arc_costs_from(local, start, arcs, footprint, effective=eff)
-    out = np.zeros(len(arcs), dtype=np.bool_)
-    free = np.isfinite(cost[0])
-    if np.any(free):
-        c2, _ = arc_costs_from(
-            local, ends[0][free], continuations(lookahead_m), footprint, effective=eff
-        )
-        out[free] = np.isfinite(c2).any(axis=1)
-    return out
-
-
-def reverse_for_way_on(
-    local: LocalMap,
+    dstar: DStarLite,
     pose: Pose2D,
     arcs: ArcSet,
     footprint: Footprint,
     max_m: float,
     step_m: float = 0.5,
     lookahead_m: float = LOOKAHEAD_M,
-) -> float | None:
-    """The shortest straight reverse, in steps of `step_m` up to `max_m`, after which
-    some arc leaves a way on (`leaves_way_on`, as in `navigation_cycle`), or None.
-    The reverse itself must be free under the footprint.
-    A rover boxed in by walls it met head-on backs out just far enough to turn."""
+    radii_m: tuple[float, ...] = REVERSE_RADII_M,
+) -> Reverse | None:
+    """The reverse to make when every arc is blocked: straight back or along an arc of
+    `radii_m` either way, `step_m` to `max_m` long and free under the footprint, after
+    which the best forward arc scores least as `navigation_cycle` scores it (its own
+    cost, its best continuation's and that one's D* cost-to-goal), with the reverse's
+    own swept cost added. None when no reverse leaves a way on.
+
+    A rover that met a wall head-on in a pocket narrower than its turning circle gets
+    out by a three-point turn: reversing on an arc turns its heading, and the forward
+    arc after turns it on. A straight reverse alone cannot turn it, and from the
+    shortest one that freed some arc the rover drove back into the pocket and rocked
+    there (20 % course 3, `sunsync nav course`)."""
     n = math.floor(max_m / step_m + 1e-9)
-    back_yaw = pose.yaw_rad + math.pi
-    for i in range(1, n + 1):  # a handful of candidate stops, each a vectorised sweep
-        reverse = ArcSet(np.zeros(1), np.array([i * step_m]))
-        cost, end = arc_costs(local, pose.x_m, pose.y_m, back_yaw, reverse, footprint)
-        if not np.isfinite(cost[0]):
-            return None
-        stop = Pose2D(pose.t_ns, float(end[0, 0]), float(end[0, 1]), pose.yaw_rad)
-        if np.any(leaves_way_on(local, stop, arcs, footprint, lookahead_m)):
-            return i * step_m
-    return None
+    if n < 1:
+        return None
+    radii = np.asarray(radii_m, dtype=np.float64)
+    k = np.concatenate([[0.0], 1.0 / radii, -1.0 / radii])
+    kk, ll = (a.ravel() for a in np.meshgrid(k, step_m * np.arange(1, n + 1), indexing="ij"))
+    eff = local.effective_cost()
+    # backing along curvature k is driving forward from the opposite heading along -k
+    back = np.array([[pose.x_m, pose.y_m, pose.yaw_rad + math.pi]])
+    cost, ends = arc_costs_from(local, back, ArcSet(-kk, ll), footprint, effective=eff)
+    cost, ends = cost[0], ends[0]
+    free = np.flatnonzero(np.isfinite(cost))
+    if free.size == 0:
+        return None
+    stops = ends[free] - np.array([0.0, 0.0, math.pi])
+    score = cost[free] + best_forward(local, eff, dstar, stops, arcs, footprint, lookahead_m)
+    best = int(np.argmin(score))
+    if not np.isfinite(score[best]):
+        return None
+    return Reverse(float(kk[free[best]]), float(ll[free[best]]))
+
+
+def best_forward(
+    local: LocalMap,
+    eff: FloatArray,
+    dstar: DStarLite,
+    poses: FloatArray,
+    arcs: ArcSet,
+    footprint: Footprint,
+    lookahead_m: float = LOOKAHEAD_M,
+) -> FloatArray:
+    """Per pose (N, 3): the least over arcs of the arc's cost plus its best
+    continuation's cost and cost-to-goal (`navigation_cycle`'s `via_way_on`, without
+    the switch cost); inf where no arc leaves a way on."""
+    cost, ends = arc_costs_from(local, poses, arcs, footprint, effective=eff)
+    to_goal = _costs_to_goal(local, dstar, ends, cost)
+    via = cost + _best_continuation(local, eff, dstar, ends, to_goal, footprint, lookahead_m)
+    return np.asarray(via.min(axis=1), dtype=np.float64)
+
+
+def rear_clear(local: LocalMap, pose: Pose2D, footprint: Footprint, length_m: float) -> bool:
+    """Whether a straight reverse of `length_m` keeps the footprint's rear edge on
+    passable cells: the cells the reverse enters. Those under the rover now are not
+    read again, so that a rover stopped with its nose in a freshly grown wall (a laser
+    return ahead) can still back out of it."""
+    rear = Footprint(0.0, footprint.width_m, footprint.length_m / 2 - footprint.center_x_m)
+    back = ArcSet(np.zeros(1), np.array([length_m]))
+    cost, _ = arc_costs_from(
+        local, np.array([[pose.x_m, pose.y_m, pose.yaw_rad + math.pi]]), back, rear
+    )
+    return bool(np.isfinite(cost[0, 0]))

@@ -30,11 +30,15 @@ earlier frame; the rover stands still through it (nothing is driven unseen).
 The cycle's compute is measured without stereo (rendering and matching): once as the
 cycle's own work (`navigation_cycle`'s `compute_s`: D* update, arcs, choice) and once
 with the traversability update and paste. Collisions are the world's (issue 4's rule).
-When every arc is blocked the rover backs up straight `backup_m` at half speed, but
-only while the distance it has driven forward, less what it has backed since, is at
-least 1.5 x that, so that it reverses over ground it has just crossed (the laser looks
-forward only; backing up blind caused collisions in trials); otherwise it stops
-(speed 0) and keeps perceiving.
+When every arc is blocked the rover backs up at half speed, straight or on an arc
+(`navigation.cycle.best_reverse`: the reverse after which the best forward arc scores
+least, a three-point turn where the pocket is narrower than its turning circle; the
+controller steers backwards with its reverse gain), but no farther than the distance
+it has driven forward, less what it has backed since and a margin, so that it reverses over ground
+it has just crossed (the laser looks forward only; backing up blind caused collisions
+in trials); failing that `backup_m` straight where the ground behind is passable
+(`rear_clear`), or it stops (speed 0) and keeps
+perceiving.
 After `stuck_cycles` blocked cycles in a row the drive ends as stuck, where the paper's
 rover would call its operator; so does a drive that has come no closer to its goal by
 `no_progress_m` in `no_progress_s` of driving (`navigation.watchdog`). D* plans a point
@@ -74,7 +78,14 @@ from sunsync.localization.sensor_set import Extrinsic
 from sunsync.navigation.arcs import ArcSet, Footprint, LocalMap
 from sunsync.navigation.control import SteeringCommand, SteeringController
 from sunsync.navigation.course_map import CourseGrid
-from sunsync.navigation.cycle import CYCLE_HZ, Pose2D, navigation_cycle, reverse_for_way_on
+from sunsync.navigation.cycle import (
+    CYCLE_HZ,
+    Pose2D,
+    Reverse,
+    best_reverse,
+    navigation_cycle,
+    rear_clear,
+)
 from sunsync.navigation.dstar import DStarLite
 from sunsync.navigation.watchdog import ProgressWatchdog
 from sunsync.perception.bumper import BumperParams, bumper_event
@@ -617,29 +628,37 @@ class ClosedLoop:
         if result.arc_index < 0:
             log.blocked += 1
             self.blocked_run += 1
-            back_m = self._reverse_m(local, Pose2D(s.t_ns, x, y, yaw))
-            if back_m > 0.0:  # back along the way it came
+            rev = self._reverse(local, Pose2D(s.t_ns, x, y, yaw))
+            if rev is not None:  # back over the ground it came by
                 back_mps = 0.5 * self.cfg.speed_mps
-                cmd = CmdArc(s.t_ns, "base_link", -back_mps, 0.0)
-                self.backup_until_ns = s.t_ns + round(back_m / back_mps * 1e9)
-                self.forward_m -= back_m
+                cmd = CmdArc(s.t_ns, "base_link", -back_mps, -back_mps * rev.curvature_1pm)
+                self.backup_until_ns = s.t_ns + round(rev.length_m / back_mps * 1e9)
+                self.forward_m -= rev.length_m
         else:
             self.blocked_run = 0
         self._set_command(cmd)
         self._record_map(frame, s.t_ns, [("/localization/odometry", _odometry(s.t_ns, T_map_base))])
         return False
 
-    def _reverse_m(self, local: LocalMap, pose: Pose2D) -> float:
-        """How far to back up when every arc is blocked: over ground just driven
-        forward (less `REVERSE_MARGIN_M`, since a straight reverse strays from a curved
-        forward track), the shortest reverse after which some arc leaves a way on, up
-        to `backup_max_m`; failing that `backup_m` if the ground allows; else 0."""
+    def _reverse(self, local: LocalMap, pose: Pose2D) -> Reverse | None:
+        """How to back up when every arc is blocked: no farther than the ground just
+        driven forward (less `REVERSE_MARGIN_M`, since a reverse strays from a curved
+        forward track), straight or on an arc, the reverse after which the best forward
+        arc scores least (`navigation.cycle.best_reverse`), up to `backup_max_m`;
+        failing that `backup_m` straight if the budget allows and the ground behind
+        is passable (`rear_clear`); else None. (Backed blind, a rover whose map had
+        no way on reversed 17 m straight into the rocks it had passed, 7 collisions
+        on 20 % course 1.)"""
         budget = self.forward_m - REVERSE_MARGIN_M
         limit = min(budget, self.cfg.backup_max_m)
-        way_on = reverse_for_way_on(local, pose, self.arcs, self.footprint, limit)
-        if way_on is not None:
-            return way_on
-        return self.cfg.backup_m if budget >= self.cfg.backup_m else 0.0
+        rev = best_reverse(local, self.dstar, pose, self.arcs, self.footprint, limit)
+        if rev is not None:
+            return rev
+        if budget >= self.cfg.backup_m and rear_clear(
+            local, pose, self.footprint, self.cfg.backup_m
+        ):
+            return Reverse(0.0, self.cfg.backup_m)
+        return None
 
     def _bumper(self, s: WorldState) -> None:
         """The laser virtual bumper on the current arc; a stop marks the return."""

@@ -76,3 +76,22 @@ def test_straight_with_zero_axle_drives_all_wheels_alike(controller: SteeringCon
     # an axle knocked right on a straight command is pushed back left: right front faster
     w = controller.wheel_speeds_radps(SteeringCommand(np.inf, 0.25), -0.05)
     assert w[1] > w[0]
+
+
+def test_reversing_takes_the_reverse_gain(controller: SteeringController) -> None:
+    # the same axle error backwards: the proportional term with the reverse gain
+    theta_a = 0.2
+    fwd = controller.wheel_speeds_radps(SteeringCommand(np.inf, 0.15), theta_a)
+    back = controller.wheel_speeds_radps(SteeringCommand(np.inf, -0.15), theta_a)
+    ref_fwd = controller.wheel_speeds_radps(SteeringCommand(np.inf, 0.15), 0.0)
+    ref_back = controller.wheel_speeds_radps(SteeringCommand(np.inf, -0.15), 0.0)
+    # the rear wheels follow the actual angle either way; only the fronts carry delta
+    d_fwd = (fwd - ref_fwd)[:2] - (fwd - ref_fwd)[:2].mean()
+    d_back = (back - ref_back)[:2] - (back - ref_back)[:2].mean()
+    assert controller.reverse_gain_radps_per_rad > controller.gain_radps_per_rad
+    np.testing.assert_allclose(
+        d_fwd, controller.gain_radps_per_rad * theta_a * np.array([1, -1]), atol=1e-3
+    )
+    np.testing.assert_allclose(
+        d_back, controller.reverse_gain_radps_per_rad * theta_a * np.array([1, -1]), atol=1e-3
+    )

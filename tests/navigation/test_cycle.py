@@ -11,13 +11,14 @@ from sunsync.navigation.arcs import ArcSet, Footprint, LocalMap, arc_costs, arc_
 from sunsync.navigation.cycle import (
     CYCLE_HZ,
     LOOKAHEAD_M,
+    REVERSE_RADII_M,
     SWITCH_COST,
     Pose2D,
+    best_reverse,
     continuations,
     interpolated_cost_to_goal,
-    leaves_way_on,
     navigation_cycle,
-    reverse_for_way_on,
+    rear_clear,
 )
 from sunsync.navigation.dstar import DStarLite
 
@@ -118,9 +119,8 @@ def test_an_arc_that_ends_facing_a_wall_loses_to_one_that_leaves_a_way_on() -> N
     start = Pose2D(0, 5.5, 20.0, 0.0)
     arcs = ArcSet.default(lengths_m=(1.5, 3.0))
     foot = Footprint(2.8, 0.0)
-    way_on = leaves_way_on(local, start, arcs, foot)
-    assert way_on.tolist() == _slow_way_on(local, start, arcs, foot)
-    assert not way_on.all()  # the case is a real choice
+    way_on = _slow_way_on(local, start, arcs, foot)
+    assert not all(way_on)  # the case is a real choice
     dstar = _dstar_for(local, (30.0, 20.0), start)
     res = navigation_cycle(start, local, dstar, arcs, foot, 0.3, latency_s=0.0)
     assert res.arc_index >= 0
@@ -128,7 +128,7 @@ def test_an_arc_that_ends_facing_a_wall_loses_to_one_that_leaves_a_way_on() -> N
     # boxed in closer (no arc leaves a way on), any free arc still counts
     near = Pose2D(0, 10.0 - 0.4 - 1.4 - 0.8, 20.0, 0.0)  # the nose 0.8 m off the wall
     short = ArcSet.default(lengths_m=(0.5, 1.5))
-    assert not leaves_way_on(local, near, short, foot).any()
+    assert not any(_slow_way_on(local, near, short, foot))
     res = navigation_cycle(near, local, _dstar_for(local, (30.0, 20.0), near), short, foot, 0.3)
     assert res.arc_index >= 0 and np.isfinite(res.arc_cost[res.arc_index])
 
@@ -229,30 +229,124 @@ def test_switching_curvature_costs_and_holds_a_symmetric_choice() -> None:
         assert opposite.any() and (~opposite).any()
 
 
-def test_reverse_for_way_on_backs_out_just_far_enough() -> None:
-    # a wall 1 m ahead of the body's nose, open behind: some reverse frees a turn;
-    # a wall behind as well (1 m back) leaves none
+MAX_CYCLES = 400
+
+
+def _backed(pose: Pose2D, curvature_1pm: float, length_m: float) -> Pose2D:
+    """Backing along `curvature_1pm` for `length_m`, integrated in 1 mm steps (the
+    reference for `best_reverse`'s stop poses)."""
+    x, y, yaw = pose.x_m, pose.y_m, pose.yaw_rad
+    n = round(length_m / 1e-3)
+    for _ in range(n):
+        x -= 1e-3 * math.cos(yaw)
+        y -= 1e-3 * math.sin(yaw)
+        yaw -= 1e-3 * curvature_1pm
+    return Pose2D(pose.t_ns, x, y, yaw)
+
+
+def test_best_reverse_matches_a_slow_reference() -> None:
+    # a wall 1 m ahead of the nose, the goal behind and to the left: each candidate
+    # reverse swept on its own, its stop integrated, and the cycle run from there
     n = 100
     cost = np.ones((n, n))
-    xx = np.mgrid[0:n, 0:n][1] * CELL_M
+    yy, xx = np.mgrid[0:n, 0:n] * CELL_M
     cost[np.abs(xx - 22.0) < 0.4] = np.inf
+    cost[(np.abs(yy - 24.0) < 0.4) & (xx > 14.0)] = np.inf
     local = LocalMap(cost, np.ones((n, n)), (0.0, 0.0), CELL_M)
     foot = Footprint(2.8, 0.0)
-    pose = Pose2D(0, 20.0 - 1.4 - 1.0, 20.0, 0.0)
+    pose = Pose2D(0, 20.0 - 1.4 - 1.0, 20.0, 0.1)
     arcs = ArcSet.default(lengths_m=(1.5, 3.0))
-    got = reverse_for_way_on(local, pose, arcs, foot, max_m=6.0)
-    assert got is not None and 0.0 < got <= 6.0
-    # slow reference: the first half-metre step from which an arc leaves a way on
-    want = next(
-        d
-        for d in np.arange(0.5, 6.01, 0.5)
-        if any(_slow_way_on(local, Pose2D(0, pose.x_m - d, pose.y_m, 0.0), arcs, foot))
-    )
-    assert math.isclose(got, float(want))
+    dstar = _dstar_for(local, (4.0, 30.0), pose)
+    got = best_reverse(local, dstar, pose, arcs, foot, max_m=3.0)
+    assert got is not None
+    best, want = math.inf, None
+    for k in (0.0, 1 / 2.5, 1 / 5.0, -1 / 2.5, -1 / 5.0):
+        for length in np.arange(0.5, 3.01, 0.5):
+            flipped = ArcSet(np.array([-k]), np.array([length]))
+            c, _ = arc_costs(local, pose.x_m, pose.y_m, pose.yaw_rad + math.pi, flipped, foot)
+            if not np.isfinite(c[0]):
+                continue
+            stop = _backed(pose, k, float(length))
+            res = navigation_cycle(stop, local, dstar, arcs, foot, 0.3, latency_s=0.0)
+            if c[0] + res.via_way_on.min() < best:
+                best, want = c[0] + res.via_way_on.min(), (k, float(length))
+    assert want is not None and want[0] != 0.0  # turning while backing pays here
+    assert (got.curvature_1pm, got.length_m) == pytest.approx(want, abs=1e-9)
+    # walled in behind as well: no reverse is free
     boxed = cost.copy()
-    boxed[np.abs(xx - (pose.x_m - 1.4 - 1.0)) < 0.4] = np.inf
+    boxed[np.abs(xx - (pose.x_m - 1.4 - 0.6)) < 0.4] = np.inf
     walled = LocalMap(boxed, np.ones((n, n)), (0.0, 0.0), CELL_M)
-    assert reverse_for_way_on(walled, pose, arcs, foot, max_m=6.0) is None
+    assert (
+        best_reverse(walled, _dstar_for(walled, (4.0, 30.0), pose), pose, arcs, foot, 3.0) is None
+    )
+
+
+def _drive_out_of_pocket(radii_m: tuple[float, ...]) -> tuple[Pose2D, float]:
+    """A pocket 5.6 m wide (walls' inner faces), closed 1 m ahead of the nose, the goal
+    behind: the cycle drives its arcs exactly, and backs up by `best_reverse` with
+    reverse arcs of `radii_m` when every arc is blocked (at half speed, as
+    `sunsync.closed_loop`). Returns the pose 12 m from the goal (or the last, after
+    MAX_CYCLES cycles) and the driving time to it."""
+    n = 120
+    cost = np.ones((n, n))
+    yy, xx = np.mgrid[0:n, 0:n] * CELL_M
+    pocket = (xx > 20.0) & (xx < 36.0) & (np.abs(yy - 24.0) < 3.6)
+    inner = (xx > 20.0) & (xx < 35.2) & (np.abs(yy - 24.0) < 2.8)
+    cost[pocket & ~inner] = np.inf
+    local = LocalMap(cost, np.ones((n, n)), (0.0, 0.0), CELL_M)
+    foot = Footprint(2.8, 0.0)
+    arcs = ArcSet.default(lengths_m=(1.5, 3.0, 6.0))
+    pose = Pose2D(0, 35.2 - 1.4 - 1.0, 24.0, 0.0)
+    goal = (4.0, 24.0)
+    dstar = _dstar_for(local, goal, pose)
+    cmd, time_s = None, 0.0
+    for _ in range(MAX_CYCLES):
+        if math.hypot(pose.x_m - goal[0], pose.y_m - goal[1]) < 12.0:
+            break
+        res = navigation_cycle(pose, local, dstar, arcs, foot, 0.3, current=cmd, latency_s=0.0)
+        if res.arc_index >= 0:
+            cmd = res.command
+            one = ArcSet(np.array([arcs.curvature_1pm[res.arc_index]]), np.array([0.2]))
+            x, y, yaw = (
+                float(v) for v in arc_poses(pose.x_m, pose.y_m, pose.yaw_rad, one, 1)[0, -1]
+            )
+            pose, time_s = Pose2D(0, x, y, yaw), time_s + 1.0 / CYCLE_HZ
+            continue
+        rev = best_reverse(local, dstar, pose, arcs, foot, max_m=4.0, radii_m=radii_m)
+        if rev is None:
+            break
+        pose, cmd = _backed(pose, rev.curvature_1pm, rev.length_m), None
+        time_s += rev.length_m / 0.15
+    return pose, time_s
+
+
+def test_reverse_arcs_turn_the_rover_out_of_a_pocket_narrower_than_its_turn() -> None:
+    # 5.6 m between the walls: no 2.5 m-radius U-turn with the 2.8 m body fits, so it
+    # turns by reversing and driving on. Arcs while backing turn it as well: out in
+    # 102 s, where straight reverses (each forward arc turning it a little, each
+    # reverse only undoing the advance) took 190 s
+    out, with_arcs_s = _drive_out_of_pocket(REVERSE_RADII_M)
+    assert out.x_m < 20.0 and abs(math.remainder(out.yaw_rad - math.pi, math.tau)) < 0.5
+    _, straight_s = _drive_out_of_pocket(())
+    assert with_arcs_s < 120.0 and straight_s > 1.5 * with_arcs_s
+
+
+def test_rear_clear_reads_only_the_cells_a_straight_reverse_enters() -> None:
+    n = 60
+    cost = np.ones((n, n))
+    xx = np.mgrid[0:n, 0:n][1] * CELL_M
+    foot = Footprint(2.8, 0.0)
+    pose = Pose2D(0, 12.0, 12.0, 0.0)  # body from x = 10.6 to 13.4 m
+    cost[(xx > 13.1) & (xx < 13.5)] = np.inf  # cells 13.2-13.6 m, over the nose
+    cost[(xx > 9.5) & (xx < 9.9)] = np.inf  # cells 9.6-10.0 m: 0.6-1.0 m behind the rear
+    local = LocalMap(cost, np.ones((n, n)), (0.0, 0.0), CELL_M)
+    assert rear_clear(local, pose, foot, 0.5)  # the nose's wall is not read
+    assert not rear_clear(local, pose, foot, 0.7)
+    # the full footprint swept backwards is blocked by the nose's wall at once
+    c, _ = arc_costs(
+        local, pose.x_m, pose.y_m, math.pi, ArcSet(np.zeros(1), np.ones(1) * 0.4), foot
+    )
+    assert math.isinf(c[0])
 
 
 @pytest.mark.parametrize("bearing_deg", [10.0, 30.0])
