@@ -32,13 +32,12 @@ cycle's own work (`navigation_cycle`'s `compute_s`: D* update, arcs, choice) and
 with the traversability update and paste. Collisions are the world's (issue 4's rule).
 When every arc is blocked the rover backs up at half speed, straight or on an arc
 (`navigation.cycle.best_reverse`: the reverse after which the best forward arc scores
-least, a three-point turn where the pocket is narrower than its turning circle; the
-controller steers backwards with its reverse gain), but no farther than the distance
-it has driven forward, less what it has backed since and a margin, so that it reverses over ground
-it has just crossed (the laser looks forward only; backing up blind caused collisions
-in trials); failing that `backup_m` straight where the ground behind is passable
-(`rear_clear`), or it stops (speed 0) and keeps
-perceiving.
+least, a three-point turn where a pocket is narrower than its turning circle; the
+controller steers backwards with its reverse gain). It backs no farther than it has
+driven forward, less what it has backed since and a margin, so that it reverses over
+ground it has just crossed (the laser looks forward only; backing up blind caused
+collisions in trials). Failing that it backs `backup_m` straight where the cells its
+rear enters are passable (`rear_clear`), or it stops (speed 0) and keeps perceiving.
 After `stuck_cycles` blocked cycles in a row the drive ends as stuck, where the paper's
 rover would call its operator; so does a drive that has come no closer to its goal by
 `no_progress_m` in `no_progress_s` of driving (`navigation.watchdog`). D* plans a point
