@@ -395,6 +395,7 @@ class ClosedLoop:
         tick = 0
         s = s0
         watchdog = ProgressWatchdog(cfg.no_progress_m, cfg.no_progress_s)
+        ended_by = "timeout"
         while s.t_ns - t0 < timeout_ns:
             if s.t_ns >= next_cycle:
                 next_cycle += cycle_ns
@@ -403,16 +404,19 @@ class ClosedLoop:
                 pending = []
                 control = LegControl.DRIVE if hook is None else hook(taken, self.take_outbox())
                 if control is LegControl.END:
+                    ended_by = "ended"
                     break
                 if control is LegControl.HOLD:
                     if self.command.speed_mps != 0.0:
                         self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
                 elif self._cycle(s):
-                    reached = True
+                    reached, ended_by = True, "goal"
                     break
                 if self.blocked_run >= cfg.stuck_cycles:
+                    ended_by = "blocked"
                     break
                 if control is LegControl.DRIVE and self._no_progress(watchdog):
+                    ended_by = "no_progress"
                     break
                 if progress is not None:
                     left = float(np.hypot(*(np.asarray(self.goal_xy_m) - s.position_m[:2])))
@@ -433,7 +437,7 @@ class ClosedLoop:
         self._previous = self._publish(pending, previous)
         if hook is not None and pending:
             hook(pending, self.take_outbox())
-        return self._result(reached, s, tick_ns)
+        return self._result(reached, ended_by, s, tick_ns)
 
     def _no_progress(self, watchdog: ProgressWatchdog) -> bool:
         """One driven cycle for the watchdog, from the estimated pose."""
@@ -706,7 +710,9 @@ class ClosedLoop:
         for topic, rec in sorted(records, key=lambda r: int(bag_stamp_ns(r[1]) or 0)):
             self.bag.write(topic, rec)
 
-    def _result(self, reached: bool, s: WorldState, tick_ns: int) -> ClosedLoopResult:
+    def _result(
+        self, reached: bool, ended_by: str, s: WorldState, tick_ns: int
+    ) -> ClosedLoopResult:
         log = self.log
         path = np.asarray(log.xy_yaw, dtype=np.float64).reshape(-1, 3)
         driving = np.asarray(log.driving, dtype=np.bool_)
@@ -715,6 +721,7 @@ class ClosedLoop:
         final = float(np.hypot(*(np.asarray(self.goal_xy_m) - s.position_m[:2])))
         return ClosedLoopResult(
             reached=reached and final <= self.arrive_m + 0.5,
+            ended_by=ended_by,
             final_distance_m=final,
             collisions=self.world.collision_count,
             bumper_stops=log.bumper_stops,

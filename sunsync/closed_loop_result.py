@@ -15,6 +15,10 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True, eq=False)
 class ClosedLoopResult:
     reached: bool
+    # why the drive ended: "goal" (the estimated pose within the arrival distance),
+    # "blocked" (every arc blocked `stuck_cycles` cycles in a row), "no_progress" (the
+    # watchdog), "timeout", or "ended" (the caller's hook ended the leg)
+    ended_by: str
     final_distance_m: float  # true base_link to goal
     collisions: int
     bumper_stops: int
@@ -47,6 +51,7 @@ class ClosedLoopResult:
 
         return {
             "reached": self.reached,
+            "ended_by": self.ended_by,
             "final_distance_m": self.final_distance_m,
             "collisions": self.collisions,
             "bumper_stops": self.bumper_stops,

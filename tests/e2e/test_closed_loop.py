@@ -228,6 +228,7 @@ def test_rover_drives_around_a_rock_on_the_straight_line_to_the_goal() -> None:
     rock = _boulder(rx, ry, rz, 1.0)
     result = run_closed_loop(sc, 11, (sx, sy), 0.0, goal, ClosedLoopConfig(), rock)
     assert result.reached, result.summary()
+    assert result.ended_by == "goal"
     assert result.collisions == 0
     # the rover's centre passed the rock by at least its half-width (0.9 m) plus the
     # rock's radius less 0.2 m of slack for the body's corners
@@ -280,6 +281,7 @@ def test_a_leg_that_does_not_close_on_its_goal_ends_as_stuck() -> None:
     cfg = ClosedLoopConfig(no_progress_m=50.0, no_progress_s=5.0)
     result = run_closed_loop(sc, 11, (sx, sy), 0.0, (sx + 16.0, sy), cfg)
     assert not result.reached
+    assert result.ended_by == "no_progress" and result.summary()["ended_by"] == "no_progress"
     # 5 s of 1.5 Hz cycles after the mark, which waits for the first fused pose (measured:
     # 6.7 s in all); at most 4 cycles more, far from the timeout
     assert 5.0 <= result.mission_s <= 5.0 + 4 * (1 / 1.5)
