@@ -88,15 +88,19 @@ def power_figure(data: MissionData) -> Figure:
     bar.set_title("Mean solar input and load")
     bar.legend(fontsize=8, loc="upper right")
     t = truth.array("t_ns").astype(np.int64)
-    plan, t0 = data.plan, data.start_ns
+    t0 = data.start_ns
     for values, color, label in ((solar, "goldenrod", "solar input"), (load, "dimgray", "load")):
         series.plot(*bin_means(t, values, t0, POWER_BIN_S), color=color, label=f"{label}")
-    series.plot(*bin_means(plan.t_ns, plan.solar_w, t0, POWER_BIN_S), color="goldenrod", ls=":")
-    series.plot(*bin_means(plan.t_ns, plan.load_w, t0, POWER_BIN_S), color="dimgray", ls=":")
+    # each plan's prediction over the time it was followed (after a replan, the new one's)
+    followed = [(p, (p.t_ns >= a) & (p.t_ns < b)) for p, a, b in plan_periods(data)]
+    plan_t = np.concatenate([p.t_ns[sel] for p, sel in followed])
+    for name, color in (("solar_w", "goldenrod"), ("load_w", "dimgray")):
+        values = np.concatenate([getattr(p, name)[sel] for p, sel in followed])
+        series.plot(*bin_means(plan_t, values, t0, POWER_BIN_S), color=color, ls=":")
     series.legend(fontsize=8)
     series.set_xlabel("hours since mission start")
     series.set_ylabel("power (W)")
-    series.set_title("Half-hour means (solid: actual; dotted: the plan's prediction)")
+    series.set_title("Half-hour means (solid: actual; dotted: the plans' predictions)")
     fig.tight_layout()
     return fig
 

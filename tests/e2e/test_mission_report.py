@@ -1,6 +1,7 @@
 """The numbers behind the mission report's figures (sunsync.mission_metrics) and
 issue 8's figure table (sunsync.mission_targets), on small hand-made missions."""
 
+import dataclasses
 import math
 from types import SimpleNamespace
 from typing import Any
@@ -22,6 +23,7 @@ from sunsync.mission_metrics import (
     planned_pointing_deg,
 )
 from sunsync.mission_targets import figure_rows
+from sunsync.report_panels import power_figure
 
 S = 1_000_000_000
 T0 = 1_000_000 * S
@@ -271,3 +273,26 @@ def test_physics_wall_target_is_30_minutes_per_mission_day() -> None:
     assert rows["wall time"].passed is True and rows["collisions"].passed is True
     rows = {r.figure: r for r in figure_rows(day, 1801.0, 2**30)}
     assert rows["wall time"].passed is False  # 48x real time is 1800 s for 24 h
+
+
+def test_the_power_figures_predicted_series_follows_each_plan_while_followed() -> None:
+
+    hour = 3600.0
+    t = [0.0, hour, 2 * hour, 3 * hour]
+    xy = [(0.0, 0.0)] * 4
+    a = dataclasses.replace(_plan(t, xy, [0.0] * 4, [0.0] * 4), solar_w=np.full(4, 100.0))
+    b = dataclasses.replace(_plan(t, xy, [0.0] * 4, [0.0] * 4), solar_w=np.full(4, 300.0))
+    b = dataclasses.replace(b, t_ns=b.t_ns + int(1.5 * hour) * S)  # replanned at 1.5 h
+    n = int(4 * hour)
+    truth = _truth(
+        np.arange(float(n)), np.zeros((n, 2)), np.zeros(n), np.zeros(n), np.array([0, 0.9, 0.4])
+    )
+    fig = power_figure(_data([(T0, a), (T0 + int(1.5 * hour) * S, b)], truth))
+    series = fig.axes[1]
+    # lines: actual solar, actual load, then the predictions (solar first)
+    x_h, solar_w = series.lines[2].get_data()
+    # half-hour bins: plan A's 100 W before the replan, plan B's 300 W after it, until
+    # the truth ends at 4 h
+    np.testing.assert_allclose(solar_w[np.asarray(x_h) < 1.5], 100.0)
+    np.testing.assert_allclose(solar_w[np.asarray(x_h) > 1.5], 300.0)
+    assert max(x_h) >= 3.5  # B's sample at 3.5 h; A's last is at 3 h
