@@ -61,8 +61,9 @@ class ArcSet:
         radii_m: tuple[float, ...] = DEFAULT_RADII_M,
         lengths_m: tuple[float, ...] = DEFAULT_LENGTHS_M,
     ) -> ArcSet:
-        """Straight plus each radius turning left and right, at each length."""
-        if min(radii_m) < MIN_RADIUS_M:
+        """Straight plus each radius turning left and right, at each length (no radii:
+        straight only)."""
+        if radii_m and min(radii_m) < MIN_RADIUS_M:
             raise ValueError(
                 f"radius {min(radii_m)} m is tighter than Hyperion's {MIN_RADIUS_M} m minimum"
             )

@@ -131,19 +131,19 @@ def navigation_cycle(
     predicted = Pose2D(pose.t_ns + round(lat * 1e9), x, y, yaw)
     r, c, _ = local.cells(np.array([x, y]))
     dstar.move_start((int(r), int(c)))
-    cost, ends = arc_costs_from(local, np.array([[x, y, yaw]]), arcs, footprint, effective=eff)
-    cost, ends = cost[0], ends[0]
-    to_goal = _costs_to_goal(local, dstar, ends, cost)
+    cost, to_goal, via = (
+        a[0]
+        for a in _arc_scores(
+            local, eff, dstar, np.array([[x, y, yaw]]), arcs, footprint, lookahead_m
+        )
+    )
     switch = np.zeros(len(arcs))
     if current is not None and current.speed_mps > 0:
         k_now = current.yaw_rate_radps / current.speed_mps
         opposite = arcs.curvature_1pm * k_now < 0.0
         switch = np.where(opposite, switch_cost * np.abs(arcs.curvature_1pm - k_now), 0.0)
     totals = total_costs(cost, to_goal) + switch
-    via = np.full(len(arcs), np.inf)
-    if lookahead_m > 0:
-        via = cost + _best_continuation(local, eff, dstar, ends, to_goal, footprint, lookahead_m)
-        via += switch
+    via = via + switch
     choice = via if np.any(np.isfinite(via)) else totals
     best = int(np.argmin(choice))
     duration_s = 1.0 / CYCLE_HZ
@@ -265,9 +265,8 @@ def best_reverse(
     n = math.floor(max_m / step_m + 1e-9)
     if n < 1:
         return None
-    radii = np.asarray(radii_m, dtype=np.float64)
-    k = np.concatenate([[0.0], 1.0 / radii, -1.0 / radii])
-    kk, ll = (a.ravel() for a in np.meshgrid(k, step_m * np.arange(1, n + 1), indexing="ij"))
+    candidates = ArcSet.default(radii_m, tuple(step_m * np.arange(1, n + 1)))
+    kk, ll = candidates.curvature_1pm, candidates.length_m
     eff = local.effective_cost()
     # backing along curvature k is driving forward from the opposite heading along -k
     back = np.array([[pose.x_m, pose.y_m, pose.yaw_rad + math.pi]])
@@ -277,29 +276,32 @@ def best_reverse(
     if free.size == 0:
         return None
     stops = ends[free] - np.array([0.0, 0.0, math.pi])
-    score = cost[free] + best_forward(local, eff, dstar, stops, arcs, footprint, lookahead_m)
+    _, _, via = _arc_scores(local, eff, dstar, stops, arcs, footprint, lookahead_m)
+    score = cost[free] + via.min(axis=1)
     best = int(np.argmin(score))
     if not np.isfinite(score[best]):
         return None
     return Reverse(float(kk[free[best]]), float(ll[free[best]]))
 
 
-def best_forward(
+def _arc_scores(
     local: LocalMap,
     eff: FloatArray,
     dstar: DStarLite,
     poses: FloatArray,
     arcs: ArcSet,
     footprint: Footprint,
-    lookahead_m: float = LOOKAHEAD_M,
-) -> FloatArray:
-    """Per pose (N, 3): the least over arcs of the arc's cost plus its best
-    continuation's cost and cost-to-goal (`navigation_cycle`'s `via_way_on`, without
-    the switch cost); inf where no arc leaves a way on."""
+    lookahead_m: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per pose (N, 3) and arc: the arc's swept cost, D*'s cost-to-goal from its end,
+    and the arc's cost plus its best continuation's cost and cost-to-goal (`via`; inf
+    where it leaves no way on, and everywhere when `lookahead_m` is 0), each (N, n_arcs)."""
     cost, ends = arc_costs_from(local, poses, arcs, footprint, effective=eff)
     to_goal = _costs_to_goal(local, dstar, ends, cost)
-    via = cost + _best_continuation(local, eff, dstar, ends, to_goal, footprint, lookahead_m)
-    return np.asarray(via.min(axis=1), dtype=np.float64)
+    via = np.full(cost.shape, np.inf)
+    if lookahead_m > 0:
+        via = cost + _best_continuation(local, eff, dstar, ends, to_goal, footprint, lookahead_m)
+    return cost, to_goal, via
 
 
 def rear_clear(local: LocalMap, pose: Pose2D, footprint: Footprint, length_m: float) -> bool:
