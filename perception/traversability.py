@@ -89,6 +89,12 @@ class TraversabilityParams:
         return k if k % 2 == 1 else k + 1
 
     @property
+    def patch_reach_m(self) -> float:
+        """How far a cell's patch reaches beyond it, centre to centre: an obstacle marks
+        every cell whose patch holds it, out to this distance around itself."""
+        return (self.patch_cells // 2) * self.cell_m
+
+    @property
     def slope_patch_cells(self) -> int:
         k = max(1, round(self.slope_patch_m / self.cell_m))
         return k if k % 2 == 1 else k + 1

@@ -186,6 +186,15 @@ def half_width_m(scenario: Scenario) -> float:
     return 0.5 * (scenario.rover.geometry.track_width_m + TYRE_WIDTH_M)
 
 
+def cspace_growth_m(scenario: Scenario, cfg: ClosedLoopConfig) -> float:
+    """How far the course grid grows impassable cells: the half-width plus the
+    clearance, less the reach of perception's patches, which already marks the cells
+    round an obstacle. Grown by the whole 1.05 m, the walls stood 1.5 m off the
+    boulders of a 20 % course (cells 0.25-0.5 m outside one marked as often as those
+    on it; 0.5-0.75 m out, 0.27 against 0.62) and closed gaps the truth way takes."""
+    return max(half_width_m(scenario) + cfg.clearance_m - cfg.traversability.patch_reach_m, 0.0)
+
+
 def T_base_front_axle(half_separation_m: float, yaw_rad: float, roll_rad: float) -> FloatArray:
     """front_axle in base_link: the steering pivot ahead of base_link, yaw then roll."""
     T = np.eye(4)
@@ -324,7 +333,7 @@ class ClosedLoop:
             self.cfg.map_margin_m,
             tp.cell_m,
             tp.min_cost,
-            half_width_m(self.scenario) + self.cfg.clearance_m,
+            cspace_growth_m(self.scenario, self.cfg),
             self.cfg.impassable_certainty,
             tp.min_cost + tp.cost_per_traversability,  # the cost at traversability 1
             self.cfg.soft_clearance_m,
@@ -690,7 +699,9 @@ class ClosedLoop:
         half = self.geom.axle_separation_m / 2
         T = T_map_base @ T_base_front_axle(half, self.joint.positions[4], self.joint.positions[5])
         p_map = T @ self.T_axle_laser @ p_laser
-        self.grid.block(p_map[None, :2], LASER_BLOCK_RADIUS_M)
+        # marked as perception marks the cells round an obstacle (`cspace_growth_m`)
+        reach_m = self.cfg.traversability.patch_reach_m
+        self.grid.block(p_map[None, :2], LASER_BLOCK_RADIUS_M + reach_m)
 
     def _set_command(self, cmd: CmdArc) -> None:
         self.command = cmd

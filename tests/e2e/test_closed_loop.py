@@ -19,7 +19,13 @@ from sunsync.perception.traversability import TraversabilityMap, TraversabilityP
 from sunsync.sim.rocks import Rocks, empty_rocks, form_vertices_m, rock_forms
 from sunsync.sim.tiles import TileSpec
 
-from sunsync.closed_loop import ClosedLoopConfig, run_closed_loop, steering_command
+from sunsync.closed_loop import (
+    ClosedLoopConfig,
+    cspace_growth_m,
+    half_width_m,
+    run_closed_loop,
+    steering_command,
+)
 from sunsync.closed_loop_result import heading_errors_rad
 from sunsync.course_rocks import corridor_ground, course_rocks, covered_fraction, truth_way
 
@@ -247,6 +253,41 @@ def test_course_density_out_of_range_is_refused(density: float) -> None:
 
     with pytest.raises(SunsyncError, match="density-fraction"):
         CourseSpec(density)
+
+
+def test_the_course_grids_walls_stand_the_half_width_and_clearance_off_a_rock() -> None:
+    """Perception marks the cells whose patch holds a rock; the course grid grows that by
+    the rest of the half-width and clearance, not all of it again. A 0.5 m box, 0.4 m
+    tall, on flat ground, densely sampled; the walls along the row through it."""
+    sc = load_scenario("devon-2001")
+    cfg = ClosedLoopConfig()
+    p = cfg.traversability
+    trav = TraversabilityMap(TraversabilityParams(size_m=8.0), (4.0, 4.0))
+    g = np.arange(0.0, 8.0, 0.02)
+    x, y = np.meshgrid(g, g)
+    lo, hi, h = 3.8, 4.3, 0.4
+    z = np.where((x >= lo) & (x <= hi) & (y >= lo) & (y <= hi), h, 0.0)
+    zs = np.arange(0.0, h, 0.02)
+    faces = [
+        np.column_stack([np.full_like(zs, xf), np.full_like(zs, yf), zs])
+        for xf in np.arange(lo, hi, 0.02)
+        for yf in (lo, hi)
+    ]
+    trav.update(np.vstack([np.column_stack([x.ravel(), y.ravel(), z.ravel()]), *faces]))
+    grid = CourseGrid.spanning(
+        np.array([[0.0, 0.0], [8.0, 8.0]]), 0.0, p.cell_m, p.min_cost, cspace_growth_m(sc, cfg)
+    )
+    grid.paste(trav)
+    r = grid.cell_of((4.05, 4.05))[0]
+    edges_m = grid.origin_xy_m[0] + np.arange(grid.shape[1] + 1) * p.cell_m
+    wall = np.flatnonzero(np.isinf(grid.cspace[r]))
+    keep_out_m = (lo - edges_m[wall.min()], edges_m[wall.max() + 1] - hi)
+    want_m = half_width_m(sc) + cfg.clearance_m
+    for k in keep_out_m:
+        # never closer than the half-width and clearance; at most a cell more, as the
+        # wall ends on a cell edge and the rock's edge lies anywhere in its cell (grown
+        # by the whole half-width and clearance again, the walls stood 1.55-1.7 m off)
+        assert want_m - 1e-6 <= k <= want_m + p.cell_m + 1e-6
 
 
 def test_course_grid_clearance_cost_against_a_slow_reference() -> None:
