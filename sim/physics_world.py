@@ -40,6 +40,7 @@ SETTLE_S = 1.5  # the rover is dropped onto the ground and settles this long at 
 CONTACT_CHECK_STEPS = 2  # collisions are checked every 2nd step (25 Hz)
 TRUTH_EVERY_STEPS = 1  # true state for the sensors at 50 Hz (the IMU's rate)
 ROCK_COLLISION_HEIGHT_M = 0.20  # a wheel touching a taller rock is a collision (issue 4)
+START_CLEAR_RADIUS_M = 3.0  # no rock of the world's own within this of the start (assumed)
 LIMIT_SWITCH_MARGIN_RAD = np.radians(0.5)  # the switch trips within 0.5 deg of the stop
 BODY_NAMES = ("base_link", "steering_yoke", "front_axle")
 # The laser's rays are cast in stages, each ray on only while it has not hit: Bullet's
@@ -110,7 +111,7 @@ class PhysicsWorld:
         tiles: TileSpec | None = None,
         laser: LaserParams | None = None,
         dem: Dem | None = None,
-        clear_radius_m: float = 3.0,
+        clear_radius_m: float = START_CLEAR_RADIUS_M,
     ) -> None:
         import pybullet as pb
 

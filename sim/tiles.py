@@ -111,6 +111,41 @@ def tile_rocks(
     return rocks.subset(np.flatnonzero(inside))
 
 
+def world_rocks(
+    dem: Dem,
+    spec: TileSpec,
+    seed: int,
+    origin_xy_m: tuple[float, float],
+    size_m: tuple[float, float],
+    keep_clear_xy_m: tuple[float, float] | None,
+    keep_clear_radius_m: float,
+) -> Rocks:
+    """The world's own rocks whose centres lie over a rectangle, without loading it:
+    those of every tile it meets, as `TileManager` would load them."""
+    n = spec.cells_per_tile * spec.cell_size_m  # as `TileManager.key_of`
+    x0, y0 = origin_xy_m
+    cols = range(math.floor(x0 / n), math.floor((x0 + size_m[0]) / n) + 1)
+    rows = range(math.floor(y0 / n), math.floor((y0 + size_m[1]) / n) + 1)
+    parts = [
+        tile_rocks(
+            tile_ground(dem, spec, seed, (i, j)),
+            spec,
+            seed,
+            (i, j),
+            keep_clear_xy_m,
+            keep_clear_radius_m,
+        )
+        for i in cols
+        for j in rows
+    ]
+    rocks = Rocks.concatenate(parts)
+    c = rocks.centres_m
+    inside = (
+        (c[:, 0] >= x0) & (c[:, 0] < x0 + size_m[0]) & (c[:, 1] >= y0) & (c[:, 1] < y0 + size_m[1])
+    )
+    return rocks.subset(np.flatnonzero(inside))
+
+
 class TileManager:
     """Keeps the tiles within `spec.load_radius_tiles` of the rover loaded in a
     pybullet client, and the rocks near the rover as bodies; `update(x, y)` loads,

@@ -208,14 +208,20 @@ def truth_way(
     size_m: tuple[float, float],
     grow_m: float,
     cell_m: float = 0.2,
+    goal_radius_m: float = 0.0,
 ) -> TruthWay | None:
     """The shortest 8-connected path from start to goal around the rocks grown by
     `grow_m` (the rover's half-width and clearance), knowing them all: whether the
     course can be driven at all by a rover of that width, how long the way is, and the
     way pulled taut (each vertex joined to the farthest later one in line of sight on
     the raster, so that it is not held to the grid's eight directions); None when the
-    rocks close it."""
+    rocks close it. Nothing within `goal_radius_m` of the goal is a wall, as for the
+    navigator (`CourseGrid.local_map`), which stops on entering that disc."""
     blocked = covered_raster(rocks, origin_xy_m, size_m, cell_m, grow_m)
+    rows, cols = np.indices(blocked.shape)
+    x = origin_xy_m[0] + (cols + 0.5) * cell_m - goal_xy_m[0]
+    y = origin_xy_m[1] + (rows + 0.5) * cell_m - goal_xy_m[1]
+    blocked &= np.hypot(x, y) > goal_radius_m
     cost = np.where(blocked, np.inf, 1.0)
 
     def cell(xy: tuple[float, float]) -> tuple[int, int]:

@@ -19,7 +19,9 @@ others go on):
 - heading error: mean |heading - bearing to the goal| over driving time (Fig. 25);
 - mission and driving time; compute per navigation cycle, stereo excluded;
 - truth_path_m: the shortest way from start to goal around the true boulders grown by
-  the rover's half-width and clearance (`course_rocks.truth_way`), and draws: how
+  the rover's half-width and clearance (`course_rocks.truth_way`): the course's, and
+  the world's own rocks taller than the 20 cm a wheel may touch (`world_boulders`;
+  some six over a 6.9 % course's grid, which the rover must go round too), and draws: how
   many layouts were drawn to get one that leaves such a way. A layout that closes the
   grid's width is no course: no rover of that width could drive it, while the paper's
   rover drove its 30 % terrain; so a course is drawn again until its boulders leave a
@@ -54,8 +56,11 @@ from sunsync.course_rocks import (
 )
 from sunsync.datasets.errors import SunsyncError
 from sunsync.datasets.scenarios import Scenario, load_scenario, load_terrain
+from sunsync.datasets.terrain import Dem
 from sunsync.outputs import write_json_atomic
+from sunsync.sim.physics_world import ROCK_COLLISION_HEIGHT_M, START_CLEAR_RADIUS_M
 from sunsync.sim.rocks import Rocks
+from sunsync.sim.tiles import world_rocks
 
 # around start and goal: room to turn on a 2.5 m arc with the body's 1.3 m overhang and
 # the 1.05 m grown half-width (assumed; at 3 m and 6 m the rover met a boulder field
@@ -104,25 +109,51 @@ class Course:
     draws: int  # layouts drawn until one left a way
 
 
+def world_boulders(
+    dem: Dem,
+    spec: CourseSpec,
+    seed: int,
+    start_xy_m: tuple[float, float],
+    origin_xy_m: tuple[float, float],
+    size_m: tuple[float, float],
+) -> Rocks:
+    """The world's own rocks over a rectangle that a wheel may not touch (taller than
+    `ROCK_COLLISION_HEIGHT_M`), as the physics world of course `seed`, started at
+    `start_xy_m`, loads them."""
+    tiles = spec.config.tiles
+    rocks = world_rocks(dem, tiles, seed, origin_xy_m, size_m, start_xy_m, START_CLEAR_RADIUS_M)
+    return rocks.subset(np.flatnonzero(rocks.heights_m > ROCK_COLLISION_HEIGHT_M))
+
+
 def make_course(scenario: Scenario, spec: CourseSpec, seed: int) -> Course:
     """Course `seed`: start, goal and the boulders of its corridor, drawn again (a new
     layout from the same seed) until the boulders leave a way for the rover's width
-    (`truth_way`), at most `MAX_DRAWS` times."""
+    (`truth_way`, round the world's own boulders too), at most `MAX_DRAWS` times."""
     sx, sy = scenario.mission.start_xy_m
     start = (float(sx), float(sy))
     goal = (float(sx + spec.length_m), float(sy))
     origin = (start[0], start[1] - spec.width_m / 2)
     size = (spec.length_m, spec.width_m)
-    ground = corridor_ground(load_terrain(scenario).dem, spec.config.tiles, seed, origin, size)
+    dem = load_terrain(scenario).dem
+    ground = corridor_ground(dem, spec.config.tiles, seed, origin, size)
     margin = spec.config.map_margin_m
     grid_origin = (start[0] - margin, start[1] - margin)
     grid_size = (spec.length_m + 2 * margin, 2 * margin)
     grow = half_width_m(scenario) + spec.config.clearance_m
+    own = world_boulders(dem, spec, seed, start, grid_origin, grid_size)
     for draw in range(1, MAX_DRAWS + 1):
         rng = np.random.default_rng([seed, 8, round(spec.density_fraction * 1e6), draw])
         clear = np.array([start, goal])
         rocks = course_rocks(ground, spec.density_fraction, rng, clear, CLEAR_RADIUS_M)
-        way = truth_way(rocks, start, goal, grid_origin, grid_size, grow)
+        way = truth_way(
+            Rocks.concatenate([rocks, own]),
+            start,
+            goal,
+            grid_origin,
+            grid_size,
+            grow,
+            goal_radius_m=spec.config.goal_radius_m,
+        )
         if way is not None:
             covered = covered_fraction(rocks, origin, size, COVERAGE_CELL_M)
             heading = way.heading_error_deg(goal, spec.config.goal_radius_m)

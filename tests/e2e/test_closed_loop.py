@@ -150,6 +150,12 @@ def test_truth_path_goes_round_a_wall_through_its_gap_and_is_none_when_closed() 
     assert via - 0.4 <= got <= via * 1.083 + 0.4
     closed = _discs([(20.0, float(y)) for y in np.arange(-10.0, 10.01, 0.5)], 0.5)
     assert truth_way(closed, (2.0, 0.0), (38.0, 0.0), origin, size, grow) is None
+    # a rock on the goal closes the way, unless the goal disc is kept free as the
+    # navigator keeps it (it stops on entering that disc)
+    on_goal = _discs([(38.3, 0.2)], 0.5)
+    assert truth_way(on_goal, (2.0, 0.0), (38.0, 0.0), origin, size, grow) is None
+    free = truth_way(on_goal, (2.0, 0.0), (38.0, 0.0), origin, size, grow, goal_radius_m=2.0)
+    assert free is not None and free.length_m <= 36.0 * 1.083 + 0.4
     # a gap narrower than the grown rover (2.0 m between disc edges < 2 x 1.2 m) is closed
     narrow = [y for y in np.arange(-10.0, 10.01, 0.5) if not 4.6 < y < 7.4]
     assert (

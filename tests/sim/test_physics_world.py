@@ -19,7 +19,7 @@ from sunsync.navigation.health import FaultEvent, fault_rules
 from sunsync.navigation.operator import FieldOperator
 from sunsync.sim.hyperion import LASER_MOUNT_M
 from sunsync.sim.physics_world import PhysicsWorld
-from sunsync.sim.tiles import TileSpec, tile_ground
+from sunsync.sim.tiles import TileSpec, tile_ground, world_rocks
 
 from sunsync.bag_sensors import static_extrinsic
 from sunsync.sim_drive import GNSS_ANTENNA_M, DriveLeg, run_drive
@@ -90,6 +90,26 @@ def test_tiles_share_their_edges(world: PhysicsWorld) -> None:
     c = tile_ground(world.dem, world.tile_spec, world.seed, (10, 4))
     np.testing.assert_array_equal(a.elevation_m[:, -1], b.elevation_m[:, 0])
     np.testing.assert_array_equal(a.elevation_m[-1, :], c.elevation_m[0, :])
+
+
+def test_world_rocks_are_the_rocks_the_world_loads(world: PhysicsWorld) -> None:
+    tm = world.tiles
+    x, y = world.state().position_m[:2]
+    n = world.tile_spec.cells_per_tile * world.tile_spec.cell_size_m
+    kx, ky = tm.key_of(x, y)
+    # a rectangle over parts of the 3 x 3 loaded tiles, corners inside the outer ones
+    origin, size = ((kx - 0.5) * n, (ky - 0.7) * n), (2.2 * n, 2.4 * n)
+    start = (float(x), float(y))
+    got = world_rocks(world.dem, world.tile_spec, world.seed, origin, size, start, 3.0)
+    loaded = tm.loaded_rocks()
+    c = loaded.centres_m
+    inside = (c[:, 0] >= origin[0]) & (c[:, 0] < origin[0] + size[0])
+    inside &= (c[:, 1] >= origin[1]) & (c[:, 1] < origin[1] + size[1])
+    want = loaded.subset(np.flatnonzero(inside))
+    assert len(got) == len(want) > 100
+    order = np.lexsort(got.centres_m[:, :2].T), np.lexsort(want.centres_m[:, :2].T)
+    np.testing.assert_array_equal(got.centres_m[order[0]], want.centres_m[order[1]])
+    np.testing.assert_array_equal(got.heights_m[order[0]], want.heights_m[order[1]])
 
 
 def test_tiles_reload_identically_and_pybullet_state_is_bounded(world: PhysicsWorld) -> None:
