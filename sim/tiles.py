@@ -104,10 +104,15 @@ def tile_rocks(
         keep_clear_xy_m=keep_clear_xy_m,
         keep_clear_radius_m=keep_clear_radius_m,
     )
-    x0, y0 = ground.origin_xy_m
     s = (ground.shape[0] - 1) * ground.cell_size_m
-    c = rocks.centres_m
-    inside = (c[:, 0] >= x0) & (c[:, 0] < x0 + s) & (c[:, 1] >= y0) & (c[:, 1] < y0 + s)
+    return _within(rocks, ground.origin_xy_m, (s, s))
+
+
+def _within(rocks: Rocks, origin_xy_m: tuple[float, float], size_m: tuple[float, float]) -> Rocks:
+    """The rocks whose centres lie in the half-open rectangle."""
+    (x0, y0), c = origin_xy_m, rocks.centres_m
+    inside = (c[:, 0] >= x0) & (c[:, 0] < x0 + size_m[0])
+    inside &= (c[:, 1] >= y0) & (c[:, 1] < y0 + size_m[1])
     return rocks.subset(np.flatnonzero(inside))
 
 
@@ -138,12 +143,7 @@ def world_rocks(
         for i in cols
         for j in rows
     ]
-    rocks = Rocks.concatenate(parts)
-    c = rocks.centres_m
-    inside = (
-        (c[:, 0] >= x0) & (c[:, 0] < x0 + size_m[0]) & (c[:, 1] >= y0) & (c[:, 1] < y0 + size_m[1])
-    )
-    return rocks.subset(np.flatnonzero(inside))
+    return _within(Rocks.concatenate(parts), origin_xy_m, size_m)
 
 
 class TileManager:

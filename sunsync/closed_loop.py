@@ -189,7 +189,7 @@ def half_width_m(scenario: Scenario) -> float:
 def cspace_growth_m(scenario: Scenario, cfg: ClosedLoopConfig) -> float:
     """How far the course grid grows impassable cells: the half-width plus the
     clearance, less the reach of perception's patches, which already marks the cells
-    round an obstacle. Grown by the whole 1.05 m, the walls stood 1.5 m off the
+    round an obstacle. Grown by the whole 1.05 m, the walls stood 1.55-1.7 m off the
     boulders of a 20 % course (cells 0.25-0.5 m outside one marked as often as those
     on it; 0.5-0.75 m out, 0.27 against 0.62) and closed gaps the truth way takes."""
     return max(half_width_m(scenario) + cfg.clearance_m - cfg.traversability.patch_reach_m, 0.0)
