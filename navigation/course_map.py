@@ -8,8 +8,10 @@ Laser virtual-bumper returns (section 2.9) are pessimistic range data: the cells
 they fall in are impassable with full certainty, and stay so (stereo missed them).
 
 The navigator plans in configuration space: impassable cells (certainty-blended
-effective cost, `navigation.arcs.LocalMap.effective_cost`, infinite) grown by the
-rover's half-width plus a clearance (`inflate_m`); passable cells keep their own
+effective cost, `navigation.arcs.LocalMap.effective_cost`, infinite) grown so that
+they stand the rover's half-width plus a clearance off an obstacle (`inflate_m`: less
+the reach of perception's patches, which already mark the cells round it;
+`closed_loop.cspace_growth_m`); passable cells keep their own
 cost. D*'s cost-to-goal from an arc's end then keeps the whole rover clear, in the
 same units as the arc's own cost when the arc is swept with the rover's centre line
 (a footprint of the body's length and no width). Sweeping the full footprint over

@@ -176,7 +176,7 @@ class ClosedLoopConfig:
 def body_line(scenario: Scenario) -> Footprint:
     """Hyperion's centre line about base_link (halfway between the axles): axle
     separation plus a wheel diameter long, no width (the course grid is grown by the
-    half-width, `sunsync.navigation.course_map`)."""
+    half-width, `cspace_growth_m`)."""
     g = scenario.rover.geometry
     return Footprint(g.axle_separation_m + 2 * g.wheel_radius_m, 0.0)
 
@@ -400,7 +400,6 @@ class ClosedLoop:
         pending: list[WorldState] = []
         previous = self._previous
         next_cycle = t0
-        reached = False
         tick = 0
         s = s0
         watchdog = ProgressWatchdog(cfg.no_progress_m, cfg.no_progress_s)
@@ -419,7 +418,7 @@ class ClosedLoop:
                     if self.command.speed_mps != 0.0:
                         self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
                 elif self._cycle(s):
-                    reached, ended_by = True, "goal"
+                    ended_by = "goal"
                     break
                 if self.blocked_run >= cfg.stuck_cycles:
                     ended_by = "blocked"
@@ -446,7 +445,7 @@ class ClosedLoop:
         self._previous = self._publish(pending, previous)
         if hook is not None and pending:
             hook(pending, self.take_outbox())
-        return self._result(reached, ended_by, s, tick_ns)
+        return self._result(ended_by, s, tick_ns)
 
     def _no_progress(self, watchdog: ProgressWatchdog) -> bool:
         """One driven cycle for the watchdog, from the estimated pose."""
@@ -721,9 +720,7 @@ class ClosedLoop:
         for topic, rec in sorted(records, key=lambda r: int(bag_stamp_ns(r[1]) or 0)):
             self.bag.write(topic, rec)
 
-    def _result(
-        self, reached: bool, ended_by: str, s: WorldState, tick_ns: int
-    ) -> ClosedLoopResult:
+    def _result(self, ended_by: str, s: WorldState, tick_ns: int) -> ClosedLoopResult:
         log = self.log
         path = np.asarray(log.xy_yaw, dtype=np.float64).reshape(-1, 3)
         driving = np.asarray(log.driving, dtype=np.bool_)
@@ -731,7 +728,7 @@ class ClosedLoop:
         steps = np.hypot(*np.diff(path[:, :2], axis=0).T) if len(path) > 1 else np.zeros(0)
         final = float(np.hypot(*(np.asarray(self.goal_xy_m) - s.position_m[:2])))
         return ClosedLoopResult(
-            reached=reached and final <= self.arrive_m + 0.5,
+            reached=ended_by == "goal" and final <= self.arrive_m + 0.5,
             ended_by=ended_by,
             final_distance_m=final,
             collisions=self.world.collision_count,

@@ -21,7 +21,7 @@ others go on):
 - truth_path_m: the shortest way from start to goal around the true boulders grown by
   the rover's half-width and clearance (`course_rocks.truth_way`): the course's, and
   the world's own rocks taller than the 20 cm a wheel may touch (`world_boulders`;
-  some six over a 6.9 % course's grid, which the rover must go round too), and draws: how
+  some 4-8 over a course's grid, which the rover must go round too), and draws: how
   many layouts were drawn to get one that leaves such a way. A layout that closes the
   grid's width is no course: no rover of that width could drive it, while the paper's
   rover drove its 30 % terrain; so a course is drawn again until its boulders leave a
