@@ -133,7 +133,7 @@ def navigation_cycle(
     dstar.move_start((int(r), int(c)))
     cost, to_goal, via = (
         a[0]
-        for a in _arc_scores(
+        for a in arc_scores(
             local, eff, dstar, np.array([[x, y, yaw]]), arcs, footprint, lookahead_m
         )
     )
@@ -172,9 +172,14 @@ def _costs_to_goal(
     out = np.full(cost.shape, np.inf)
     ok = inside & np.isfinite(cost)
     if np.any(ok):
-        xy = ends[ok][:, :2]
-        out[ok] = interpolated_cost_to_goal(local, dstar, xy) + _metrication(local, dstar, xy)
+        out[ok] = cost_to_goal_at(local, dstar, ends[ok][:, :2])
     return out
+
+
+def cost_to_goal_at(local: LocalMap, dstar: DStarLite, xy_m: FloatArray) -> FloatArray:
+    """D*'s cost-to-goal at points (N, 2) as the arcs' ends are priced: interpolated
+    between cell centres, with open ground's cost made Euclidean (`_metrication`)."""
+    return interpolated_cost_to_goal(local, dstar, xy_m) + _metrication(local, dstar, xy_m)
 
 
 def _metrication(local: LocalMap, dstar: DStarLite, xy_m: FloatArray) -> FloatArray:
@@ -276,7 +281,7 @@ def best_reverse(
     if free.size == 0:
         return None
     stops = ends[free] - np.array([0.0, 0.0, math.pi])
-    _, _, via = _arc_scores(local, eff, dstar, stops, arcs, footprint, lookahead_m)
+    _, _, via = arc_scores(local, eff, dstar, stops, arcs, footprint, lookahead_m)
     score = cost[free] + via.min(axis=1)
     best = int(np.argmin(score))
     if not np.isfinite(score[best]):
@@ -284,7 +289,7 @@ def best_reverse(
     return Reverse(float(kk[free[best]]), float(ll[free[best]]))
 
 
-def _arc_scores(
+def arc_scores(
     local: LocalMap,
     eff: FloatArray,
     dstar: DStarLite,
