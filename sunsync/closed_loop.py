@@ -38,9 +38,15 @@ driven forward, less what it has backed since and a margin, so that it reverses 
 ground it has just crossed (the laser looks forward only; backing up blind caused
 collisions in trials). Failing that it backs `backup_m` straight where the cells its
 rear enters are passable (`rear_clear`), or it stops (speed 0) and keeps perceiving.
+Blocked again within `BLOCKED_AGAIN_M` of an earlier block of the leg, the one reverse
+has not got it out: it searches a multi-point turn over seen ground
+(`navigation.maneuver`) and drives its segments one after the other, without a
+navigation cycle between them (the laser bumper still stops a forward one); a turn
+restarts the progress watchdog, `MAX_TURNS` times a leg at most.
 After `stuck_cycles` blocked cycles in a row the drive ends as stuck, where the paper's
-rover would call its operator; so does a drive that has come no closer to its goal by
-`no_progress_m` in `no_progress_s` of driving (`navigation.watchdog`). D* plans a point
+rover would call its operator; so does a drive that has come no nearer its goal, by
+D*'s cost-to-goal on the present map, by `no_progress_m` in `no_progress_s` of driving
+(`navigation.watchdog`). D* plans a point
 in the grown grid, which can thread gaps that no arc of at least 2.5 m radius can
 follow: that is the usual way a drive gets stuck.
 """
@@ -84,8 +90,10 @@ from sunsync.navigation.cycle import (
     best_reverse,
     navigation_cycle,
     rear_clear,
+    sync_dstar,
 )
 from sunsync.navigation.dstar import DStarLite
+from sunsync.navigation.maneuver import Maneuver, Segment, plan_maneuver
 from sunsync.navigation.watchdog import ProgressWatchdog
 from sunsync.perception.bumper import BumperParams, bumper_event
 from sunsync.perception.stereo import StereoPipeline, stereo_rig
@@ -116,6 +124,11 @@ Records = list[tuple[str, object]]
 TYRE_WIDTH_M = 0.2  # Table 1's 1.8 m overall width less the 1.6 m track (scenario note)
 LASER_BLOCK_RADIUS_M = 0.3  # cells around a bumper return made impassable (assumed)
 REVERSE_MARGIN_M = 0.5  # forward distance not spent backing up (assumed)
+# blocked again this near an earlier block of the leg: one reverse did not get the
+# rover out, so search a multi-point turn (`navigation.maneuver`; assumed: about a
+# body length)
+BLOCKED_AGAIN_M = 3.0
+MAX_TURNS = 3  # multi-point turns per leg; each restarts the progress watchdog (assumed)
 
 
 class LegControl(enum.Enum):
@@ -157,9 +170,9 @@ class ClosedLoopConfig:
     # rover can still creep round an obstacle that closes every longer arc (assumed)
     arc_lengths_m: tuple[float, ...] = (1.5, 3.0, 6.0)
     stuck_cycles: int = 15  # every arc blocked this many cycles in a row: give up (10 s)
-    # not this much closer to the goal in this much driving time: stuck too (a rover
-    # rocking between a reverse and a forward arc; `navigation.watchdog`). 180 s is 54 m
-    # of driving at 0.3 m/s, longer than the detours round rocks seen (assumed)
+    # not this much nearer the goal (D*'s cost-to-goal: metres of free terrain) in this
+    # much driving time: stuck too (a rover rocking between a reverse and a forward arc;
+    # `navigation.watchdog`). 180 s is 54 m of driving at 0.3 m/s (assumed)
     no_progress_m: float = 2.0
     no_progress_s: float = 180.0
     backup_m: float = 1.0  # straight back when blocked, over ground just driven (assumed)
@@ -310,7 +323,14 @@ class ClosedLoop:
         self.command = CmdArc(self.world.t_ns, "base_link", 0.0, 0.0)
         self.joint: JointStates | None = None
         self.blocked_run = 0  # consecutive cycles with every arc blocked
-        self.backup_until_ns = 0
+        self.backup_until_ns = 0  # no navigation cycle before (a reverse or a turn's segment)
+        self.maneuver: collections.deque[Segment] = collections.deque()  # segments left
+        self.turning = False  # driving a multi-point turn's segments
+        self.blocked_xy: list[tuple[float, float]] = []  # the leg's blocked cycles' poses
+        self.watchdog: ProgressWatchdog[tuple[int, int]] = ProgressWatchdog(
+            self.cfg.no_progress_m, self.cfg.no_progress_s
+        )
+        self.turns = 0  # multi-point turns this leg
         self.forward_m = 0.0  # driven forward since the last back-up (estimated)
         self.last_xy: tuple[float, float] | None = None
         self.log = _Log()
@@ -402,7 +422,9 @@ class ClosedLoop:
         next_cycle = t0
         tick = 0
         s = s0
-        watchdog = ProgressWatchdog(cfg.no_progress_m, cfg.no_progress_s)
+        self.watchdog = ProgressWatchdog(cfg.no_progress_m, cfg.no_progress_s)
+        self.blocked_xy, self.turns, self.turning = [], 0, False
+        self.maneuver.clear()
         ended_by = "timeout"
         while s.t_ns - t0 < timeout_ns:
             if s.t_ns >= next_cycle:
@@ -415,6 +437,8 @@ class ClosedLoop:
                     ended_by = "ended"
                     break
                 if control is LegControl.HOLD:
+                    self.maneuver.clear()
+                    self.turning = False
                     if self.command.speed_mps != 0.0:
                         self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
                 elif self._cycle(s):
@@ -423,7 +447,7 @@ class ClosedLoop:
                 if self.blocked_run >= cfg.stuck_cycles:
                     ended_by = "blocked"
                     break
-                if control is LegControl.DRIVE and self._no_progress(watchdog):
+                if control is LegControl.DRIVE and self._no_progress():
                     ended_by = "no_progress"
                     break
                 if progress is not None:
@@ -447,13 +471,14 @@ class ClosedLoop:
             hook(pending, self.take_outbox())
         return self._result(ended_by, s, tick_ns)
 
-    def _no_progress(self, watchdog: ProgressWatchdog) -> bool:
-        """One driven cycle for the watchdog, from the estimated pose."""
+    def _no_progress(self) -> bool:
+        """One driven cycle for the watchdog: the estimated pose's cell, nearness by D*'s
+        cost-to-goal on the present map (`navigation.watchdog`)."""
         T = self.estimated_T_map_base()
         if T is None:
             return False
-        left_m = math.dist((float(T[0, 3]), float(T[1, 3])), self.goal_xy_m)
-        return watchdog.update(left_m, 1.0 / self.cfg.cycle_hz)
+        cell = self.grid.cell_of((float(T[0, 3]), float(T[1, 3])))
+        return self.watchdog.update(cell, self.dstar.cost_to_goal, 1.0 / self.cfg.cycle_hz)
 
     def take_outbox(self) -> Records:
         """The records published since the last call (for the robot's other processes)."""
@@ -560,7 +585,14 @@ class ClosedLoop:
         return None if got is None else got[1]
 
     def _drive_tick(self, s: WorldState, tick_s: float) -> None:
-        """The steering controller at its rate, from the measured axle angle."""
+        """The steering controller at its rate, from the measured axle angle (and a
+        multi-point turn's next segment once the last one has been driven)."""
+        if self.turning and s.t_ns >= self.backup_until_ns:
+            if self.maneuver:
+                self._next_segment(s.t_ns)
+            else:  # the turn is done: stand for the next navigation cycle
+                self.turning = False
+                self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
         cmd = steering_command(self.command)
         if cmd.speed_mps == 0.0:
             self.world.set_wheel_speeds(np.zeros(4))
@@ -639,7 +671,23 @@ class ClosedLoop:
         if result.arc_index < 0:
             log.blocked += 1
             self.blocked_run += 1
-            rev = self._reverse(local, Pose2D(s.t_ns, x, y, yaw))
+            again = any(math.dist((x, y), b) < BLOCKED_AGAIN_M for b in self.blocked_xy)
+            self.blocked_xy.append((x, y))
+            again &= self.turns < MAX_TURNS
+            turn = self._plan_turn(local, (x, y, yaw)) if again else None
+            rev = None if turn else self._reverse(local, Pose2D(s.t_ns, x, y, yaw))
+            if turn:
+                self.maneuver.extend(turn.segments)
+                self.turning = True
+                self.turns += 1
+                # a dead end found and being left is progress: out of a pocket the way
+                # back retraces the way in, past where the rover had been nearest
+                self.watchdog.restart()
+                self._next_segment(s.t_ns)
+                self._record_map(
+                    frame, s.t_ns, [("/localization/odometry", _odometry(s.t_ns, T_map_base))]
+                )
+                return False
             if rev is not None:  # back over the ground it came by
                 back_mps = 0.5 * self.cfg.speed_mps
                 cmd = CmdArc(s.t_ns, "base_link", -back_mps, -back_mps * rev.curvature_1pm)
@@ -650,6 +698,24 @@ class ClosedLoop:
         self._set_command(cmd)
         self._record_map(frame, s.t_ns, [("/localization/odometry", _odometry(s.t_ns, T_map_base))])
         return False
+
+    def _plan_turn(self, local: LocalMap, pose: tuple[float, float, float]) -> Maneuver | None:
+        """A multi-point turn over seen ground toward D*'s way (`navigation.maneuver`),
+        with D* synced to the map first."""
+        sync_dstar(self.dstar, local)
+        return plan_maneuver(
+            local, self.grid.certainty > 0, self.dstar, pose, self.arcs, self.footprint
+        )
+
+    def _next_segment(self, t_ns: int) -> None:
+        """Start the turn's next segment: forward at the drive speed, reverse at half,
+        no navigation cycle until it has been driven. The ground it covers was driven
+        or seen, so the reverse budget starts again after it."""
+        seg = self.maneuver.popleft()
+        v = -0.5 * self.cfg.speed_mps if seg.reverse else self.cfg.speed_mps
+        self._set_command(CmdArc(t_ns, "base_link", v, v * seg.curvature_1pm))
+        self.backup_until_ns = t_ns + round(seg.length_m / abs(v) * 1e9)
+        self.forward_m, self.last_xy = 0.0, None
 
     def _reverse(self, local: LocalMap, pose: Pose2D) -> Reverse | None:
         """How to back up when every arc is blocked: no farther than the ground just
@@ -683,6 +749,8 @@ class ClosedLoop:
         out: Records = [("/scan", scan), ("/bumper", event)]
         if event.stop:
             self.log.bumper_stops += 1
+            self.maneuver.clear()
+            self.turning, self.backup_until_ns = False, 0
             self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
             self._block_return(event)
         self._write(out)
