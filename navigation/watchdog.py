@@ -11,7 +11,7 @@ Nearness to the goal is the caller's measure, taken again at every update both w
 the rover is and where it last gained (`to_goal`): with D*'s cost-to-goal on the
 present map, a rover that has found its pocket a dead end and drives back out of it,
 round the boulder field, is gaining, though it draws away from the goal in a straight
-line (20 % course 1 turned out of its pocket and was 12 m into the way round when a
+line (20 % course 1 turned out of its pocket and was some 13 m into the way round when a
 straight-line watchdog ended it). The place where it was nearest costs more once the
 map shows it a dead end, so the mark is priced on the same map as the rover.
 """
