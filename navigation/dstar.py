@@ -406,6 +406,20 @@ def _costs_to_goal(st: _State, cells: IntArray, out: FloatArray) -> None:
 
 
 @njit(cache=True)
+def _next_cells(st: _State, cells: IntArray, out: IntArray) -> None:
+    """The cell each of `cells` steps to on its least-cost path (-1: none)."""
+    cost, g, rhs, hpos, heap, k1, k2, hsize, fpar, ipar = st
+    rows, cols, goal, cell_m = ipar[_ROWS], ipar[_COLS], ipar[_GOAL], fpar[_CELL_M]
+    for i in range(cells.shape[0]):
+        q = cells[i]
+        _expand_until(cost, g, rhs, hpos, heap, k1, k2, hsize, fpar, ipar, q)
+        if g[q] == np.inf or q == goal:
+            out[i] = -1
+        else:
+            out[i] = _best_neighbour(cost, g, rows, cols, cell_m, q)[1]
+
+
+@njit(cache=True)
 def _path(st: _State, q: int, out: IntArray) -> int:
     """Fill out with the cells from q to the goal; return their number (0: no path)."""
     cost, g, rhs, hpos, heap, k1, k2, hsize, fpar, ipar = st
@@ -623,6 +637,15 @@ class DStarLite:
         out = np.empty(ids.shape[0])
         _costs_to_goal(self._st, ids, out)
         return out
+
+    def next_cells(self, rows: ArrayLike, cols: ArrayLike) -> IntArray:
+        """The (row, col) each cell steps to on its least-cost path, ``(N, 2)``; (-1, -1)
+        where there is none (the goal, or a cell that cannot reach it)."""
+        ids = self._cell_ids(rows, cols, "next_cells")
+        out = np.empty(ids.shape[0], dtype=np.int64)
+        _next_cells(self._st, ids, out)
+        nxt = np.stack(np.divmod(out, self._shape[1]), axis=1)
+        return np.where(out[:, None] >= 0, nxt, -1)
 
     def path(self, start: tuple[int, int] | None = None) -> IntArray:
         """Least-cost cells ``(K, 2)`` as (row, col) from ``start`` (default: the current

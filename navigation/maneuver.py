@@ -49,8 +49,6 @@ IntArray = NDArray[np.int64]
 
 MANEUVER_RADII_M = (MIN_RADIUS_M, 5.0)  # and straight (assumed: tightest and a gentler)
 HEADING_BINS = 16  # 22.5 deg, about what a 1 m arc at 2.5 m turns (0.4 rad)
-# the eight neighbours' (row, col) offsets
-_NEIGHBOURS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
 
 
 @dataclass(frozen=True)
@@ -226,26 +224,15 @@ def _candidate_ends(
     """D*'s cost-to-goal at each pose that may end a turn: its heading within
     `aligned_rad` of the direction D* descends from its cell, its straight
     `lookahead_m` free (on `local`, as the cycle will see it); inf for the others."""
-    rows, cols = local.cost.shape
     r, c, inside = local.cells(poses[:, :2])
-    nr = r[:, None] + _NEIGHBOURS[None, :, 0]
-    nc = c[:, None] + _NEIGHBOURS[None, :, 1]
-    on = (nr >= 0) & (nr < rows) & (nc >= 0) & (nc < cols)
-    nr, nc = np.clip(nr, 0, rows - 1), np.clip(nc, 0, cols - 1)
     here = dstar.costs_to_goal(r, c)
-    to_goal = dstar.costs_to_goal(nr.ravel(), nc.ravel()).reshape(nr.shape)
-    step_m = local.cell_m * np.hypot(_NEIGHBOURS[:, 0], _NEIGHBOURS[:, 1])
-    d_cost = dstar.costs
-    edge = step_m[None, :] * 0.5 * (d_cost[r, c][:, None] + d_cost[nr, nc])
-    via = np.where(on, to_goal + edge, np.inf)  # D*'s own choice of the next cell
-    down = np.argmin(via, axis=1)
-    bearing = np.arctan2(_NEIGHBOURS[down, 0], _NEIGHBOURS[down, 1]).astype(np.float64)
+    down = dstar.next_cells(r, c)  # D*'s own next cell
+    bearing = np.arctan2(down[:, 0] - r, down[:, 1] - c).astype(np.float64)
     off = np.abs(np.angle(np.exp(1j * (poses[:, 2] - bearing))))
     ahead, _ = arc_costs_from(
         local, poses, ArcSet(np.zeros(1), np.array([p.lookahead_m])), footprint
     )
-    good = inside & (off <= p.aligned_rad) & np.isfinite(ahead[:, 0]) & np.isfinite(here)
-    good &= np.isfinite(via[np.arange(len(down)), down])
+    good = inside & (down[:, 0] >= 0) & (off <= p.aligned_rad) & np.isfinite(ahead[:, 0])
     return np.where(good, here, np.inf)
 
 

@@ -90,7 +90,6 @@ from sunsync.navigation.cycle import (
     best_reverse,
     navigation_cycle,
     rear_clear,
-    sync_dstar,
 )
 from sunsync.navigation.dstar import DStarLite
 from sunsync.navigation.maneuver import Maneuver, Segment, plan_maneuver
@@ -700,9 +699,8 @@ class ClosedLoop:
         return False
 
     def _plan_turn(self, local: LocalMap, pose: tuple[float, float, float]) -> Maneuver | None:
-        """A multi-point turn over seen ground toward D*'s way (`navigation.maneuver`),
-        with D* synced to the map first."""
-        sync_dstar(self.dstar, local)
+        """A multi-point turn over seen ground toward D*'s way (`navigation.maneuver`);
+        D* is already synced to `local` by this cycle's `navigation_cycle`."""
         return plan_maneuver(
             local, self.grid.certainty > 0, self.dstar, pose, self.arcs, self.footprint
         )

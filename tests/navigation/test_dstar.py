@@ -250,3 +250,23 @@ def test_far_start_jumps_keep_answers_exact(seed: int) -> None:
         assert_exact(ds.cost_to_goal(start), ref[start])
         qr, qc = rng.integers(0, cost.shape[0], 3), rng.integers(0, cost.shape[1], 3)
         assert_exact(ds.costs_to_goal(qr, qc), ref[qr, qc])
+
+
+def test_next_cells_are_each_paths_second_cell() -> None:
+    """`next_cells` is one step of `path`, for many cells at once; none at the goal or
+    where the goal cannot be reached."""
+    rng = np.random.default_rng(21)
+    cost = rng.uniform(1.0, 4.0, (30, 40))
+    cost[rng.random(cost.shape) < 0.2] = np.inf
+    cost[5, 5] = 1.0
+    cost[0:3, 0:3] = np.inf
+    cost[1, 1] = 1.0  # boxed in: cannot reach the goal
+    dstar = DStarLite(cost, (5, 5), (20, 30), cell_size_m=0.25, c_min=1.0)
+    free = np.argwhere(np.isfinite(cost))
+    got = dstar.next_cells(free[:, 0], free[:, 1])
+    for (r, c), nxt in zip(free, got, strict=True):
+        if (r, c) == (5, 5) or math.isinf(dstar.cost_to_goal((int(r), int(c)))):
+            assert tuple(nxt) == (-1, -1)
+        else:
+            assert tuple(nxt) == tuple(dstar.path((int(r), int(c)))[1])
+    assert tuple(got[np.flatnonzero((free == (1, 1)).all(axis=1))[0]]) == (-1, -1)
