@@ -29,6 +29,7 @@ from sunsync.datasets.scenarios import load_scenario
 from sunsync.navigation.executive import Route
 from sunsync.planning.plan import Plan
 from sunsync.planning.tempest import plan_tempest
+from sunsync.sim.physics_world import PhysicsWorld, WorldState
 
 from sunsync import physics_mission
 from sunsync.bags_process import BagJob, process_bag
@@ -133,8 +134,18 @@ def test_the_bag_fuses_with_the_physics_topic_map(physics_slice, tmp_path: Path)
     assert entry["metrics"]["ape"]["rmse"] < 0.05
 
 
-def test_a_delay_parks_the_rover_without_physics(tmp_path: Path) -> None:
+def test_a_delay_parks_the_rover_without_physics(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """An injected delay from the start: the rover stands (no physics, power only)."""
+    stepped_s: list[float] = []
+    step = PhysicsWorld.step
+
+    def counted(world: PhysicsWorld, dt_s: float) -> list[WorldState]:
+        stepped_s.append(dt_s)
+        return step(world, dt_s)
+
+    monkeypatch.setattr(PhysicsWorld, "step", counted)
     timeline = Timeline(delays=(Delay(0.0, 7200.0),))
     out = tmp_path / "out"
     s = run_mission(
@@ -151,9 +162,9 @@ def test_a_delay_parks_the_rover_without_physics(tmp_path: Path) -> None:
     assert s.summary["mean_solar_w"] > 0.0
     assert s.summary["mean_load_w"] >= 75.0
     assert s.summary["battery_end_wh"] <= s.summary["battery_start_wh"]
-    # parked time runs far faster than driving (issue 4: >= 1000x; here with the
-    # sensors' records still published and the robot's processes running)
-    assert s.summary["physics_profile"]["park_realtime_factor"] > 100.0
+    # the half hour passed on the world's clock, not in pybullet (how much faster that
+    # runs is a speed, measured in summary.json's physics_profile, not asserted here)
+    assert sum(stepped_s) < 1.0
 
 
 class _AxleOnItsStop(ClosedLoop):
