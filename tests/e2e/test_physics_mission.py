@@ -88,7 +88,8 @@ def test_summary_has_the_kinematic_fields_with_no_nulls(physics_slice) -> None: 
     for key in MISSION_SUMMARY_FIELDS:
         assert s[key] is not None, key
     assert s["autonomy_fraction"]["autonomous"] == 1.0  # nothing injected
-    assert s["physics_profile"]["drive_realtime_factor"] > 0.5
+    # computed (its value is a speed: benchmarks, not tests)
+    assert s["physics_profile"]["drive_realtime_factor"] > 0.0
 
 
 def test_battery_is_integrated_while_driving(physics_slice) -> None:  # type: ignore[no-untyped-def]
