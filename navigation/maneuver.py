@@ -102,7 +102,8 @@ def plan_maneuver(
     primitive repeats; None when no such pose is reachable over seen, passable ground.
     `seen` is the cells' certainty > 0, on `local`'s grid; `dstar` plans on that grid."""
     p = ManeuverParams() if params is None else params
-    cost = np.where(seen, local.effective_cost(), np.inf)  # seen ground only
+    eff = local.effective_cost()  # as the cycle will see it
+    cost = np.where(seen, eff, np.inf)  # seen ground only
     grid = LocalMap(cost, np.ones(cost.shape), local.origin_xy_m, local.cell_m, local.c_min)
     k = np.concatenate(
         [[0.0], 1.0 / np.asarray(MANEUVER_RADII_M), -1.0 / np.asarray(MANEUVER_RADII_M)]
@@ -184,7 +185,7 @@ def plan_maneuver(
     reached = np.flatnonzero(np.isfinite(best) & (parent >= 0))
     if reached.size == 0:
         return None
-    ends = _candidate_ends(local, dstar, pose[reached], footprint, p)
+    ends = _candidate_ends(local, eff, dstar, pose[reached], footprint, p)
     ok = np.isfinite(ends)
     if not np.any(ok):
         return None
@@ -192,7 +193,6 @@ def plan_maneuver(
     order = np.argsort(best[reached] + ends, kind="stable")[: p.candidates]
     reached = reached[order]
     here = cost_to_goal_at(local, dstar, pose[reached][:, :2])
-    eff = local.effective_cost()
     score = best[reached].copy()
     rows = np.arange(len(reached))
     for turn in (0.0, -p.heading_margin_rad, p.heading_margin_rad):
@@ -216,6 +216,7 @@ def plan_maneuver(
 
 def _candidate_ends(
     local: LocalMap,
+    eff: FloatArray,
     dstar: DStarLite,
     poses: FloatArray,
     footprint: Footprint,
@@ -223,14 +224,15 @@ def _candidate_ends(
 ) -> FloatArray:
     """D*'s cost-to-goal at each pose that may end a turn: its heading within
     `aligned_rad` of the direction D* descends from its cell, its straight
-    `lookahead_m` free (on `local`, as the cycle will see it); inf for the others."""
+    `lookahead_m` free (on `local`, whose effective cost is `eff`, as the cycle will see
+    it); inf for the others."""
     r, c, inside = local.cells(poses[:, :2])
     here = dstar.costs_to_goal(r, c)
     down = dstar.next_cells(r, c)  # D*'s own next cell
     bearing = np.arctan2(down[:, 0] - r, down[:, 1] - c).astype(np.float64)
     off = np.abs(np.angle(np.exp(1j * (poses[:, 2] - bearing))))
     ahead, _ = arc_costs_from(
-        local, poses, ArcSet(np.zeros(1), np.array([p.lookahead_m])), footprint
+        local, poses, ArcSet(np.zeros(1), np.array([p.lookahead_m])), footprint, effective=eff
     )
     good = inside & (down[:, 0] >= 0) & (off <= p.aligned_rad) & np.isfinite(ahead[:, 0])
     return np.where(good, here, np.inf)

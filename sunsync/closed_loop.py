@@ -422,8 +422,8 @@ class ClosedLoop:
         tick = 0
         s = s0
         self.watchdog = ProgressWatchdog(cfg.no_progress_m, cfg.no_progress_s)
-        self.blocked_xy, self.turns, self.turning = [], 0, False
-        self.maneuver.clear()
+        self.blocked_xy, self.turns = [], 0
+        self._drop_turn()
         ended_by = "timeout"
         while s.t_ns - t0 < timeout_ns:
             if s.t_ns >= next_cycle:
@@ -436,8 +436,7 @@ class ClosedLoop:
                     ended_by = "ended"
                     break
                 if control is LegControl.HOLD:
-                    self.maneuver.clear()
-                    self.turning = False
+                    self._drop_turn()
                     if self.command.speed_mps != 0.0:
                         self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
                 elif self._cycle(s):
@@ -674,8 +673,8 @@ class ClosedLoop:
             self.blocked_xy.append((x, y))
             again &= self.turns < MAX_TURNS
             turn = self._plan_turn(local, (x, y, yaw)) if again else None
-            rev = None if turn else self._reverse(local, Pose2D(s.t_ns, x, y, yaw))
-            if turn:
+            rev = None if turn is not None else self._reverse(local, Pose2D(s.t_ns, x, y, yaw))
+            if turn is not None:
                 self.maneuver.extend(turn.segments)
                 self.turning = True
                 self.turns += 1
@@ -704,6 +703,12 @@ class ClosedLoop:
         return plan_maneuver(
             local, self.grid.certainty > 0, self.dstar, pose, self.arcs, self.footprint
         )
+
+    def _drop_turn(self) -> None:
+        """Forget the multi-point turn being driven, if any (the segment under way keeps
+        its command until the caller sets another)."""
+        self.maneuver.clear()
+        self.turning = False
 
     def _next_segment(self, t_ns: int) -> None:
         """Start the turn's next segment: forward at the drive speed, reverse at half,
@@ -747,8 +752,8 @@ class ClosedLoop:
         out: Records = [("/scan", scan), ("/bumper", event)]
         if event.stop:
             self.log.bumper_stops += 1
-            self.maneuver.clear()
-            self.turning, self.backup_until_ns = False, 0
+            self._drop_turn()
+            self.backup_until_ns = 0
             self._set_command(CmdArc(s.t_ns, "base_link", 0.0, 0.0))
             self._block_return(event)
         self._write(out)
